@@ -1,6 +1,7 @@
-# armop_app: scene loading and the commands as library calls (plan, simulate, ...), results as data.
+# armop_app: scene loading, the commands as library calls (plan, simulate, ...), the operator
+# server's services (src/app/) and its HTTP front end (src/http/), results as data.
 # armop: the thin CLI front end over armop_app (src/cli/).
-file(GLOB ARMOP_APP_SOURCES CONFIGURE_DEPENDS src/*.cpp)
+file(GLOB ARMOP_APP_SOURCES CONFIGURE_DEPENDS src/*.cpp src/app/*.cpp src/http/*.cpp)
 add_library(armop_app ${ARMOP_APP_SOURCES})
 target_include_directories(armop_app PUBLIC include)
 target_link_libraries(armop_app
