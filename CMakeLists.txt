@@ -46,6 +46,7 @@ add_subdirectory(control/model)
 add_subdirectory(planner)
 add_subdirectory(control)
 add_subdirectory(vision)
+add_subdirectory(web)
 add_subdirectory(server)
 
 if(ARMOP_BUILD_TESTS)
