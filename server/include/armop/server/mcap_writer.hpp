@@ -3,8 +3,11 @@
 // messages in chunks (uncompressed), then a summary section (schemas, channels, statistics, chunk
 // indexes, metadata indexes) with summary offsets and the footer, so that readers such as
 // Foxglove and @mcap/core open the file indexed. No package provides one on Debian 12.
+// The whole file is built in memory (run logs are a few MB); every call may allocate, so none of
+// them belongs on the control loop's thread.
 #include <cstdint>
 #include <map>
+#include <memory>
 #include <span>
 #include <string>
 #include <string_view>
@@ -17,18 +20,29 @@ class McapWriter {
  public:
   /// `chunk_size`: uncompressed bytes of messages per chunk before it is closed.
   explicit McapWriter(std::string library = "armop", std::size_t chunk_size = 256 * 1024);
+  ~McapWriter();
+  McapWriter(McapWriter&&) noexcept;
+  McapWriter& operator=(McapWriter&&) noexcept;
   /// Registers a schema (encoding "jsonschema") and a channel (message encoding "json") on it.
-  /// Returns the channel id. Throws std::logic_error after finish().
+  /// Returns the channel id (1, 2, ...). Throws std::logic_error after finish(),
+  /// std::invalid_argument for a topic already registered. Identical schemas share one record.
   std::uint16_t add_json_channel(const std::string& topic, const std::string& schema_name,
                                  const std::string& json_schema);
-  /// A Metadata record (name plus string key/values), indexed in the summary.
+  /// A Metadata record (name plus string key/values), indexed in the summary. Throws
+  /// std::logic_error after finish().
   void add_metadata(const std::string& name, const std::map<std::string, std::string>& values);
   /// One message; log_time and publish_time in nanoseconds. Throws std::invalid_argument for an
-  /// unknown channel.
+  /// unknown channel, std::logic_error after finish(). Messages carry a per-channel sequence
+  /// number 0, 1, ... in write order.
   void write(std::uint16_t channel, std::uint64_t log_time_ns, std::string_view json);
   /// Closes the last chunk and writes data end, summary, summary offsets, footer and magic.
-  /// Returns the whole file. The writer is unusable afterwards.
+  /// Returns the whole file. The writer is unusable afterwards (a second call throws
+  /// std::logic_error).
   std::string finish();
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;  // pimpl: the record buffers stay out of the includers' view
 };
 
 /// Describes the run whose log is written.
