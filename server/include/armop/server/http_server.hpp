@@ -1,0 +1,58 @@
+#pragma once
+// The HTTP front end of `armop serve` (server/API.md): routes -> Operator calls, roles, JSON
+// errors from armop::Error, the live event stream (server-sent events) and the embedded browser
+// UI. It is a thin translation layer: it never touches the robot; every answer comes from
+// Operator.
+//
+// Bounds (cpp-httplib 0.11 holds one pool thread per open connection, and an event stream is a
+// connection that stays open): at most `max_stream_clients` streams at once (503 beyond), and a
+// fixed pool of `max_stream_clients + threads` threads, so that open streams always leave
+// `threads` threads for ordinary requests such as POST /api/stop. Request bodies are bounded by
+// `max_upload_bytes` (413 beyond), sockets by read/write/keep-alive timeouts.
+//
+// Thread safety: start() and stop() from one thread (the owner); handlers run on the pool.
+#include <cstddef>
+#include <memory>
+#include <string>
+
+#include "armop/server/tokens.hpp"
+
+namespace armop {
+
+class Operator;
+
+struct HttpOptions {
+  std::string bind = "127.0.0.1";  ///< address to listen on (IPv4/IPv6 literal or "localhost")
+  int port = 8080;                 ///< 0: an ephemeral port; port() tells which
+  std::size_t max_upload_bytes = std::size_t{16} << 20;  ///< largest request body [bytes]
+  std::size_t max_stream_clients = 32;                   ///< concurrent GET /api/events clients
+  std::size_t threads = 16;  ///< pool threads for requests other than streams
+};
+
+class HttpServer {
+ public:
+  /// Keeps references to `op` and `tokens`: both must outlive the server. Allocates the routes;
+  /// listens only in start().
+  HttpServer(Operator& op, const AccessTokens& tokens, HttpOptions options);
+  /// stop().
+  ~HttpServer();
+  HttpServer(const HttpServer&) = delete;
+  HttpServer& operator=(const HttpServer&) = delete;
+
+  /// Binds and starts serving on a listener thread; returns the bound port. Throws armop::Error
+  /// (Io, field "bind"/"port") when the address cannot be bound.
+  int start();
+  /// The bound port (0 before start()).
+  int port() const;
+  /// Closes the listener, ends every event stream and joins the pool. Idempotent.
+  void stop();
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+/// True for addresses only this machine can reach (127.0.0.0/8, ::1, "localhost").
+bool is_loopback_address(const std::string& address);
+
+}  // namespace armop
