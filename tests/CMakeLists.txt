@@ -35,3 +35,19 @@ add_test(NAME layering_check COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/layering_c
 if(ARMOP_BUILD_BENCH)
   add_subdirectory(bench)
 endif()
+
+# --- web_e2e (browser UI end to end; owner: web) ---
+# The real `armop serve` in Debian's chromium through playwright-core (web/node_modules). Fails,
+# never skips, when chromium or node_modules are missing: install.sh installs both.
+find_program(ARMOP_NODE node)
+if(NOT ARMOP_NODE)
+  set(ARMOP_NODE node)  # not found: the test fails when run, it is not left out
+endif()
+add_test(NAME web_e2e
+  COMMAND ${ARMOP_NODE} --test ${CMAKE_CURRENT_SOURCE_DIR}/web/e2e.test.mjs
+  WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+set_tests_properties(web_e2e PROPERTIES
+  ENVIRONMENT "ARMOP_EXE=$<TARGET_FILE:armop>"
+  TIMEOUT 300
+  RUN_SERIAL TRUE)
+# --- end web_e2e ---

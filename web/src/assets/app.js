@@ -105,6 +105,7 @@ function applyRole() {
   pill.dataset.level = app.role === 'operator' ? 'ok' : 'warn';
   pill.title = app.role === 'operator' ? 'You may upload, plan, start and delete' : VIEWER_TIP;
   document.body.classList.toggle('viewer', app.role !== 'operator');
+  $('viewer-note').hidden = app.role === 'operator';
   updateControls();
 }
 
@@ -237,7 +238,8 @@ function applyStatus(s) {
     $('st-run').title = `${run.id}: ${fmt.secs(run.elapsed)} of ${fmt.secs(run.duration)}`;
     wrap.hidden = false;
     $('st-progress').style.width = `${Math.max(0, Math.min(1, run.progress || 0)) * 100}%`;
-    $('st-eee').textContent = `${fmt.mm(run.e_ee)} mm (max ${fmt.mm(run.max_e_ee)})`;
+    $('st-eee').textContent = `${fmt.mm(run.e_ee)} mm`;
+    $('st-eee').title = `tracking error now ${fmt.mm(run.e_ee, 3)} mm, max so far ${fmt.mm(run.max_e_ee, 3)} mm`;
     if (!app.run || app.run.id !== run.id) attachRun(run.id, { live: true });
   } else {
     $('st-run').textContent = s.last_stop_reason ? `none · last: ${s.last_stop_reason}` : 'none';
@@ -247,7 +249,7 @@ function applyStatus(s) {
   }
   const l = s.loop || {};
   $('st-loop').textContent = l.period
-    ? `${fmt.ms(l.period, 0)} ms · late p99 ${fmt.ms(l.lateness_p99, 2)} ms · missed ${l.missed_deadlines ?? 0}`
+    ? `${fmt.ms(l.period, 0)} ms · p99 +${fmt.ms(l.lateness_p99, 2)} · ${l.missed_deadlines ?? 0} missed`
     : '–';
   $('st-loop').title = l.period
     ? `lateness p50 ${fmt.ms(l.lateness_p50, 3)} ms, max ${fmt.ms(l.lateness_max, 3)} ms; step time p50 ${fmt.ms(l.step_time_p50, 3)} ms, max ${fmt.ms(l.step_time_max, 3)} ms; ${l.samples ?? 0} samples`
@@ -397,8 +399,8 @@ async function uploadFile(file) {
     renderPlan();
     renderUpload();
   } catch (e) {
-    const what = e.status === 413 ? 'The file is too large for the server'
-      : e.status === 400 ? 'The drawing could not be read' : 'The upload failed';
+    const what = e.status === 413 ? `"${file.name}" is too large for the server`
+      : e.status === 400 ? `"${file.name}" could not be read` : `The upload of "${file.name}" failed`;
     const fix = e.status === 400
       ? ' Check that the file holds one path (an SVG path, line or polyline) and is saved from Inkscape; the template shows the reachable area.'
       : '';

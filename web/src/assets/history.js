@@ -71,7 +71,7 @@ export class History {
         h('td', { class: 'num' }, s.dt ? `${(s.dt * 1e3).toFixed(0)} ms` : '–'),
         h('td', {}, h('span', { class: `badge ${r.outcome}`, title: r.stop_reason || '' },
           OUTCOME_WORDS[r.outcome] || r.outcome || '–'),
-        r.stop_reason ? h('span', { class: 'muted reason' }, ` ${r.stop_reason}`) : null),
+        r.stop_reason ? h('span', { class: 'muted reason' }, r.stop_reason) : null),
         h('td', { class: 'num' }, fmt.secs(dur)),
         h('td', { class: 'num' }, fmt.mm(m.max_e_ee)),
         h('td', { class: 'num' }, fmt.mm(m.rms_e_ee)),

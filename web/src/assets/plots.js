@@ -258,7 +258,10 @@ export class LivePlots {
     const d = this.data;
     if (!d) return;
     const set = (key, arrays) => {
-      this.plots[key].setData(arrays, true);
+      const p = this.plots[key];
+      p.setData(arrays, true);
+      // With the cursor away the legend reads the newest sample (a live readout).
+      if (arrays[0].length && !(p.cursor.left >= 0)) p.setLegend({ idx: arrays[0].length - 1 });
       this.el[key].dataset.points = String(arrays[0].length);
     };
     set('q', [d.t, d.q1, d.q1d, d.q2, d.q2d]);

@@ -1,0 +1,225 @@
+// End to end in a real browser: the real `armop serve` (ARMOP_EXE) on the simulated robot, Debian's
+// chromium driven by playwright-core. Upload scenario 1, plan, start, watch the plots grow, Stop,
+// find the run in history as "stopped", download its CSV; then as viewer: Start disabled and the
+// API answers 403. Screenshots of each state go to ${ARMOP_ARTIFACTS:-build/test-artifacts}/web/.
+//
+// Runs on Node 18 (node:test, no newer APIs). Nothing here skips: a missing chromium, playwright-core
+// or ARMOP_EXE is a failure (install.sh installs them).
+import { test } from 'node:test';
+import assert from 'node:assert/strict';
+import { spawn } from 'node:child_process';
+import { createRequire } from 'node:module';
+import fs from 'node:fs';
+import os from 'node:os';
+import path from 'node:path';
+import { fileURLToPath } from 'node:url';
+
+const root = path.resolve(path.dirname(fileURLToPath(import.meta.url)), '..', '..');
+const CHROMIUM = process.env.ARMOP_CHROMIUM || '/usr/bin/chromium';
+const artifacts = path.join(path.resolve(root, process.env.ARMOP_ARTIFACTS || 'build/test-artifacts'), 'web');
+const CSV_PREFIX = 't,q1_des,q2_des,qd1_des,qd2_des,q1,q2,qd1,qd2,u1,u2,u1_ff,u2_ff,e_ee';
+
+function loadPlaywright() {
+  const require = createRequire(path.join(root, 'web', 'package.json'));
+  try {
+    return require('playwright-core');
+  } catch (e) {
+    throw new Error(`playwright-core is not installed in web/node_modules (run bash install.sh): ${e.message}`);
+  }
+}
+
+/// Starts `armop serve --port 0 --data dir` and resolves with the printed operator and viewer URLs.
+function startServer(exe, dataDir) {
+  const child = spawn(exe, ['serve', '--port', '0', '--data', dataDir], { stdio: ['ignore', 'pipe', 'pipe'] });
+  let out = '';
+  const urls = new Promise((resolve, reject) => {
+    const timer = setTimeout(() => reject(new Error(`armop serve printed no operator and viewer URL in 30 s:\n${out}`)), 30000);
+    const scan = (chunk) => {
+      out += chunk.toString();
+      const op = out.match(/operator[^\n]*?(https?:\/\/[^\s]+[?&]token=[^\s&]+)/i);
+      const vw = out.match(/viewer[^\n]*?(https?:\/\/[^\s]+[?&]token=[^\s&]+)/i);
+      if (op && vw) {
+        clearTimeout(timer);
+        resolve({ operator: op[1], viewer: vw[1] });
+      }
+    };
+    child.stdout.on('data', scan);
+    child.stderr.on('data', scan);
+    child.on('exit', (code, sig) => {
+      clearTimeout(timer);
+      reject(new Error(`armop serve exited (code ${code}, signal ${sig}) before printing its URLs:\n${out}`));
+    });
+  });
+  return { child, urls, output: () => out };
+}
+
+function stopServer(child) {
+  return new Promise((resolve) => {
+    if (child.exitCode !== null || child.signalCode !== null) return resolve({ code: child.exitCode, signal: child.signalCode });
+    const kill = setTimeout(() => child.kill('SIGKILL'), 15000);
+    child.once('exit', (code, signal) => {
+      clearTimeout(kill);
+      resolve({ code, signal });
+    });
+    child.kill('SIGTERM');
+  });
+}
+
+async function shot(page, name) {
+  fs.mkdirSync(artifacts, { recursive: true });
+  await page.screenshot({ path: path.join(artifacts, `${name}.png`), fullPage: true });
+}
+
+const points = (page, id) => page.$eval(`#${id}`, (el) => Number(el.dataset.points || 0));
+
+test('browser end to end: upload, plan, run, stop, history, CSV, viewer', { timeout: 240000 }, async (t) => {
+  const exe = process.env.ARMOP_EXE;
+  assert.ok(exe && fs.existsSync(exe), `ARMOP_EXE must name the armop executable (got "${exe}")`);
+  assert.ok(fs.existsSync(CHROMIUM), `${CHROMIUM} is missing (bash install.sh installs Debian's chromium)`);
+  const { chromium } = loadPlaywright();
+
+  const tmp = fs.mkdtempSync(path.join(os.tmpdir(), 'armop-web-e2e-'));
+  const server = startServer(exe, path.join(tmp, 'data'));
+  let context = null;
+  try {
+    const urls = await server.urls;
+    context = await chromium.launchPersistentContext(path.join(tmp, 'profile'), {
+      executablePath: CHROMIUM,
+      headless: true,
+      acceptDownloads: true,
+      viewport: { width: 1440, height: 900 },
+      args: ['--headless', '--no-sandbox', '--disable-gpu', '--disable-quic', '--no-first-run',
+        '--disable-background-networking', '--disable-component-update', '--disable-sync'],
+    });
+    const problems = [];
+    const watch = (page, who) => {
+      page.on('pageerror', (e) => problems.push(`${who}: uncaught ${e.message}`));
+      page.on('console', (m) => {
+        const text = m.text();
+        if (/Content Security Policy|Refused to/i.test(text)) problems.push(`${who}: ${text}`);
+      });
+    };
+    const page = context.pages()[0] || (await context.newPage());
+    watch(page, 'operator');
+    let planId = '';
+
+    await t.test('the printed operator URL opens the UI, connected, token out of the address bar', async () => {
+      await page.goto(urls.operator);
+      await page.waitForSelector('#st-conn[data-level="ok"]', { timeout: 15000 });
+      assert.ok(!page.url().includes('token='), `the token stays in the address bar: ${page.url()}`);
+      assert.match(await page.textContent('#st-role'), /operator/);
+      assert.ok(await page.isVisible('#stop'), 'Stop is not visible');
+      assert.match(await page.textContent('#stop'), /STOP/);
+      assert.ok(await page.isDisabled('#start-btn'), 'Start is enabled with nothing planned');
+      await page.waitForFunction(() => document.querySelector('#st-mode').textContent !== '–');
+      await shot(page, '1-idle');
+    });
+
+    await t.test('upload scenario 1 through the file input: candidates and preview', async () => {
+      await page.setInputFiles('#file-input', path.join(root, 'scenes', 'powercube-2dof', 'scenario1.svg'));
+      await page.waitForSelector('#upload-info:not([hidden])', { timeout: 15000 });
+      assert.equal(await page.isVisible('#upload-error'), false, await page.textContent('#upload-error'));
+      const options = await page.$$eval('#candidate-select option', (os) => os.map((o) => o.textContent));
+      assert.ok(options.length >= 1, 'no candidate listed');
+      assert.ok(options.some((o) => /scenario/i.test(o)), `scenario 1 not among the candidates: ${options}`);
+      await shot(page, '2-uploaded');
+    });
+
+    await t.test('plan it (30 s, so the run is still moving when we stop it)', async () => {
+      await page.selectOption('#plan-timing', 'duration');
+      await page.fill('#plan-timing-value', '30');
+      const answer = page.waitForResponse((r) => r.url().endsWith('/api/plans') && r.request().method() === 'POST');
+      await page.click('#plan-btn');
+      assert.equal((await answer).status(), 202);
+      await page.waitForSelector('#plan-summary:not([hidden])', { timeout: 90000 });
+      assert.equal(await page.isVisible('#plan-error'), false, await page.textContent('#plan-error'));
+      const figures = await page.textContent('#plan-figures');
+      assert.match(figures, /duration/);
+      assert.match(figures, /min \|det J\|/);
+      assert.ok(await page.isEnabled('#start-btn'), `Start stays disabled: ${await page.getAttribute('#start-btn', 'title')}`);
+      planId = (await page.textContent('#plan-status')).split('·').pop().trim();
+      await shot(page, '3-planned');
+    });
+
+    await t.test('start on the simulated robot: the plots grow', async () => {
+      const answer = page.waitForResponse((r) => r.url().endsWith('/api/runs') && r.request().method() === 'POST');
+      await page.click('#start-btn');
+      assert.equal((await answer).status(), 201);
+      await page.waitForFunction(() => Number(document.querySelector('#plot-e').dataset.points || 0) > 5, null, { timeout: 30000 });
+      const n1 = await points(page, 'plot-q');
+      await page.waitForTimeout(1500);
+      const n2 = await points(page, 'plot-q');
+      assert.ok(n2 > n1, `the q plot did not grow (${n1} then ${n2} points)`);
+      assert.ok((await points(page, 'plot-timing')) > 0, 'the timing plot is empty');
+      assert.match(await page.textContent('#st-mode'), /running/);
+      assert.ok(await page.isDisabled('#start-btn'), 'Start is enabled while a run is active');
+      await shot(page, '4-running');
+    });
+
+    await t.test('Stop (Escape) ends the run; history shows it stopped', async () => {
+      await page.keyboard.press('Escape');
+      await page.waitForFunction(() => !/running|stopping/.test(document.querySelector('#st-mode').textContent), null, { timeout: 20000 });
+      await shot(page, '5-stopped-live');
+      await page.click('#view-history');
+      await page.waitForSelector('#history-table tbody tr .badge.stopped', { timeout: 20000 });
+      await shot(page, '5-stopped-history');
+    });
+
+    await t.test('download the stopped run\'s CSV from history', async () => {
+      const row = page.locator('#history-table tbody tr', { has: page.locator('.badge.stopped') }).first();
+      const [download] = await Promise.all([
+        page.waitForEvent('download', { timeout: 20000 }),
+        row.locator('button', { hasText: 'CSV' }).click(),
+      ]);
+      const file = path.join(tmp, 'run.csv');
+      await download.saveAs(file);
+      const lines = fs.readFileSync(file, 'utf8').split('\n').filter((l) => l.length);
+      assert.ok(lines[0].startsWith(CSV_PREFIX), `CSV header is "${lines[0]}"`);
+      assert.ok(lines.length > 10, `the CSV has only ${lines.length - 1} rows`);
+      const cols = lines[0].split(',').length;
+      assert.equal(lines[1].split(',').length, cols, 'first row has a different column count than the header');
+    });
+
+    await t.test('a malformed SVG is refused and the error says so next to the upload', async () => {
+      await page.click('#view-live');
+      const bad = path.join(tmp, 'broken.svg');
+      fs.writeFileSync(bad, '<svg xmlns="http://www.w3.org/2000/svg"><path d="M 0 0 L 10 10"</svg>\n');
+      const answer = page.waitForResponse((r) => r.url().includes('/api/paths') && r.request().method() === 'POST');
+      await page.setInputFiles('#file-input', bad);
+      assert.equal((await answer).status(), 400);
+      await page.waitForSelector('#upload-error:not([hidden])', { timeout: 10000 });
+      assert.match(await page.textContent('#upload-error'), /could not be read/);
+      await shot(page, '6-error');
+    });
+
+    await t.test('as viewer: Start disabled with a reason, the API refuses POST /api/runs with 403', async () => {
+      const viewer = await context.newPage();
+      watch(viewer, 'viewer');
+      await viewer.goto(urls.viewer);
+      await viewer.waitForSelector('#st-conn[data-level="ok"]', { timeout: 15000 });
+      assert.match(await viewer.textContent('#st-role'), /viewer/);
+      assert.ok(await viewer.isDisabled('#start-btn'), 'Start is enabled for a viewer');
+      assert.match(await viewer.getAttribute('#start-btn', 'title'), /operator/);
+      assert.ok(await viewer.isEnabled('#stop'), 'a viewer must be able to stop');
+      const status = await viewer.evaluate(async (plan) => {
+        const res = await fetch('/api/runs', {
+          method: 'POST',
+          headers: { Authorization: `Bearer ${sessionStorage.getItem('armop.token')}`, 'Content-Type': 'application/json' },
+          body: JSON.stringify({ plan_id: plan }),
+        });
+        return res.status;
+      }, planId);
+      assert.equal(status, 403);
+      await shot(viewer, '7-viewer');
+      await viewer.close();
+    });
+
+    assert.deepEqual(problems, [], 'the page reported errors');
+    await page.close();
+  } finally {
+    if (context) await context.close();
+    const exit = await stopServer(server.child);
+    fs.rmSync(tmp, { recursive: true, force: true });
+    assert.equal(exit.code, 0, `armop serve did not exit cleanly on SIGTERM (${JSON.stringify(exit)}):\n${server.output()}`);
+  }
+});
