@@ -30,6 +30,12 @@ foreach(src IN LISTS server_tests)
   target_compile_definitions(server_${name} PRIVATE ARMOP_EXE="$<TARGET_FILE:armop>")
 endforeach()
 
+# --- server_http_api_test (owner: http) ---
+# It talks to `armop serve` through httplib::Client: it needs httplib's compile definitions (they
+# change the client's layout) and library.
+target_link_libraries(server_http_api_test PRIVATE PkgConfig::HTTPLIB nlohmann_json::nlohmann_json)
+# --- end server_http_api_test ---
+
 add_test(NAME layering_check COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/layering_check.sh ${PROJECT_SOURCE_DIR})
 
 if(ARMOP_BUILD_BENCH)
