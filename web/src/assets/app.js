@@ -178,6 +178,7 @@ function banner(message, level = 'warn') {
 function setConn(state) {
   const pill = $('st-conn');
   app.connected = state.state === 'connected';
+  $('status').classList.toggle('stale', !app.connected);
   if (state.state === 'connected') {
     pill.textContent = 'live';
     pill.dataset.level = 'ok';
@@ -308,24 +309,43 @@ const ws = new Workspace($('workspace'), {
 
 function showPaths() {
   const paths = [];
-  if (app.plan && app.plan.detail && app.plan.detail.tool_path && planMatchesMode()) {
-    paths.push({ points: app.plan.detail.tool_path, color: COLORS.path, width: 3 });
-  } else if (app.mode === 'drawing' && app.upload) {
+  const detail = app.plan && app.plan.detail;
+  const req = (detail && detail.request) || {};
+  // A fresh upload is previewed until it is planned; otherwise the plan's tool path is shown.
+  const previewUpload = app.mode === 'drawing' && app.upload && req.path_id !== app.upload.id;
+  if (previewUpload) {
     app.upload.candidates.forEach((c, i) => {
       if (i === app.candidate) return;
       paths.push({ points: c.points, color: 'rgba(148,163,184,0.6)', width: 1.5, dashed: true });
     });
     const c = app.upload.candidates[app.candidate];
     if (c) paths.push({ points: c.points, color: c.in_reach ? COLORS.path : COLORS.pathOut, width: 3 });
+  } else if (detail && Array.isArray(detail.tool_path)) {
+    paths.push({ points: detail.tool_path, color: COLORS.path, width: 3 });
   }
   ws.setPaths(paths);
   ws.fit();
   ws.setPicks(app.mode === 'p2p' ? app.picks : { from: null, to: null });
 }
 
-function planMatchesMode() {
-  const req = (app.plan && app.plan.detail && app.plan.detail.request) || {};
-  return app.mode === 'p2p' ? Array.isArray(req.from) : !Array.isArray(req.from);
+/// Makes a finished plan the current one (restored on load, or the plan of the run on screen);
+/// the path panel follows its kind unless the operator is busy with a new upload.
+function adoptPlan(d) {
+  app.plan = { id: d.id, status: d.status, progress: 1, detail: d };
+  const req = d.request || {};
+  if (Array.isArray(req.from) && Array.isArray(req.to)) {
+    if (!app.upload) {
+      setMode2('p2p');
+      app.picks = { from: req.from, to: req.to };
+      ['from', 'to'].forEach((k) => {
+        $(`${k}-x`).value = req[k][0];
+        $(`${k}-y`).value = req[k][1];
+      });
+    }
+  } else if (req.path_id && !app.upload) {
+    setMode2('drawing');
+  }
+  renderPlan();
 }
 
 // Drag and drop on the workspace.
@@ -598,17 +618,7 @@ async function restoreLatestPlan() {
     const done = plans.filter((p) => p.status === 'done').sort((a, b) => (b.created_ms || 0) - (a.created_ms || 0));
     if (!done.length || app.plan) return;
     const d = await app.api.get(`/api/plans/${encodeURIComponent(done[0].id)}`);
-    if (app.plan) return;
-    app.plan = { id: d.id, status: d.status, progress: 1, detail: d };
-    if (d.request && Array.isArray(d.request.from)) {
-      setMode2('p2p');
-      app.picks = { from: d.request.from, to: d.request.to };
-      ['from', 'to'].forEach((k) => {
-        $(`${k}-x`).value = d.request[k][0];
-        $(`${k}-y`).value = d.request[k][1];
-      });
-    }
-    renderPlan();
+    if (!app.plan) adoptPlan(d);
   } catch (e) {
     // No plan to restore: the panel stays empty.
   }
@@ -795,13 +805,8 @@ async function attachRun(id, { live }) {
       if (app.run !== run) return;
       if (p && p.summary) duration = Math.max(duration || 0, p.summary.duration || 0);
       run.toolPath = p && p.tool_path;
-      if (!app.plan || app.plan.id !== p.id) {
-        // Show the path this run follows.
-        if (p && p.status === 'done') {
-          app.plan = { id: p.id, status: p.status, progress: 1, detail: p };
-          renderPlan();
-        }
-      }
+      // Show the path this run follows.
+      if (p && p.status === 'done' && (!app.plan || app.plan.id !== p.id)) adoptPlan(p);
     }
     if (duration > 0) plots.xRange[1] = Math.max(plots.xRange[1], duration);
     plots.dirty = true;
@@ -892,6 +897,7 @@ function setView(view) {
   for (const b of document.querySelectorAll('.main-tabs .tab')) b.classList.toggle('active', b.dataset.view === view);
   $('live-view').hidden = view !== 'live';
   $('history-view').hidden = view !== 'history';
+  document.body.classList.toggle('history-view', view === 'history');
   if (view === 'history' && app.history) app.history.refresh();
   if (view === 'live') requestAnimationFrame(() => { ws.resize(); plots.resize(); });
 }

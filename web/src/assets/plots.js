@@ -308,7 +308,8 @@ export function comparePlots(containers, a, b) {
     el.dataset.points = String(joined[0].length);
     return p;
   };
-  const la = `A ${a.runId.slice(-6)}`, lb = `B ${b.runId.slice(-6)}`;
+  const short = (id) => id.replace(/^run_/, '').slice(0, 8);
+  const la = `A ${short(a.runId)}`, lb = `B ${short(b.runId)}`;
   return [
     mk(containers.e, 'End-effector error', 'e [mm]', [[A.t, A.e], [B.t, B.e]], [[la, C.a], [lb, C.b]]),
     mk(containers.q1, 'Joint 1', 'q1 [deg]', [[A.t, A.q1, A.q1d], [B.t, B.q1]],
