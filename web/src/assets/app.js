@@ -95,6 +95,7 @@ async function start(token) {
   const active = app.status && app.status.run;
   if (active) attachRun(active.id, { live: true });
   else if (app.history.runs.length) attachRun(app.history.runs[0].id, { live: false });
+  else $('plot-note').textContent = 'No run yet: upload a drawing or pick two points, plan, then Start run.';
   updateControls();
 }
 
@@ -490,6 +491,17 @@ for (const id of ['from-x', 'from-y', 'to-x', 'to-y']) {
     updateControls();
   });
 }
+
+$('swap-p2p').addEventListener('click', () => {
+  app.picks = { from: app.picks.to, to: app.picks.from };
+  for (const k of ['from', 'to']) {
+    const p = app.picks[k];
+    $(`${k}-x`).value = p ? p[0].toFixed(3) : '';
+    $(`${k}-y`).value = p ? p[1].toFixed(3) : '';
+  }
+  showPaths();
+  updateControls();
+});
 
 $('from-arm').addEventListener('click', () => {
   const tool = (app.status && app.status.robot && app.status.robot.tool) || ws.tool;

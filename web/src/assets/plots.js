@@ -46,7 +46,8 @@ export class RunSamples {
 }
 
 /// A timing column by name pattern, whatever unit suffix the server uses (_us, _ms or seconds).
-/// The per-phase columns are t_<part>; the whole controller step is solve_time (CSV contract).
+/// The per-phase columns are estimate, build, solve, io (run-log CSV: estimate_us, ...); the whole
+/// controller step is solve_time.
 function timingColumn(samples, stem) {
   const names = samples.columns || [];
   const re = new RegExp(`^${stem}(_us|_ms|_s)?$`);
@@ -218,7 +219,7 @@ export class LivePlots {
       u1: ix('u1'), u1ff: ix('u1_ff'), u2: ix('u2'), u2ff: ix('u2_ff'), e: ix('e_ee'),
     };
     if (!this.timing) {
-      const parts = ['estimate', 'build', 'solve', 'io'].map((p) => timingColumn(s, `t_${p}`));
+      const parts = ['estimate', 'build', 'solve', 'io'].map((p) => timingColumn(s, `(t_)?${p}`));
       if (parts.some(Boolean)) {
         this.timing = parts;
         const missing = ['estimate', 'build', 'solve', 'I/O'].filter((p, j) => !parts[j]);
