@@ -1,10 +1,11 @@
 #include "armop/control/baselines.hpp"
 
-#include <chrono>
+#include <cmath>
 #include <sstream>
 #include <stdexcept>
 
 #include "armop/model/config_reader.hpp"
+#include "armop/model/dynamics.hpp"
 
 namespace armop::control {
 namespace {
@@ -13,15 +14,45 @@ Vec2 saturate(const Vec2& u, const Vec2& u_max) { return u.cwiseMax(-u_max).cwis
 
 bool finite(const JointState& m) { return m.q.allFinite() && m.qd.allFinite(); }
 
-}  // namespace
-
-FeedForwardController::FeedForwardController(const RobotParams& model, const Trajectory& traj)
-    : u_max_(model.u_max), traj_(traj) {
-  if (traj.samples.empty()) throw std::invalid_argument("feed-forward: empty trajectory");
+// The PID law of PidController and HoldController about the sample `s`; h is the time the
+// integral advances by [s].
+void pid_law(const PidConfig& cfg, const Vec2& u_max, const TrajectorySample& s,
+             const JointState& meas, double h, Vec2& integral, ControlTick& out) {
+  const Vec2 e = s.q - meas.q;
+  const Vec2 ed = s.qd - meas.qd;
+  const Vec2 u_raw = s.u_ff + cfg.kp.cwiseProduct(e) + integral + cfg.kd.cwiseProduct(ed);
+  out.u = saturate(u_raw, u_max);
+  out.constrained = out.u != u_raw;
+  // Integrate after computing u: the integral term acts from the next sample on (forward Euler).
+  Vec2 di = cfg.ki.cwiseProduct(e) * h;
+  if (cfg.anti_windup) {
+    for (int i = 0; i < 2; ++i) {
+      if (cfg.kp[i] > 0.0) di[i] += (out.u[i] - u_raw[i]) * h / cfg.tracking_time;
+    }
+  }
+  integral += di;
 }
 
-StepStatus FeedForwardController::step(std::size_t k, const JointState& meas, ControlTick& out) {
-  const auto& s = traj_.samples[std::min(k, traj_.samples.size() - 1)];
+// Time since the previous step, or the nominal period at the first one. Late or early
+// measurements integrate what actually passed; a period that rounds to the nominal one is taken
+// as exactly nominal, so that a simulated run is reproducible to the last digit.
+double elapsed_since(bool& started, double& t_prev, double t, double dt) {
+  double h = started ? t - t_prev : dt;
+  if (std::abs(h - dt) <= 1e-9 * dt) h = dt;
+  started = true;
+  t_prev = t;
+  return std::max(h, 0.0);
+}
+
+}  // namespace
+
+FeedForwardController::FeedForwardController(const RobotParams& model, Trajectory traj)
+    : u_max_(model.u_max), traj_(std::move(traj)) {
+  if (traj_.samples.empty()) throw std::invalid_argument("feed-forward: empty trajectory");
+}
+
+StepStatus FeedForwardController::step(const JointState& meas, ControlTick& out) {
+  const auto& s = traj_.samples[sample_index(meas.t, traj_.dt, traj_.samples.size())];
   out = ControlTick{};
   out.u = saturate(s.u_ff, u_max_);
   out.constrained = out.u != s.u_ff;
@@ -58,33 +89,51 @@ PidConfig load_pid_config(const ConfigNode& n) {
   return c;
 }
 
-PidController::PidController(const RobotParams& model, const Trajectory& traj, const PidConfig& cfg)
-    : cfg_(cfg), u_max_(model.u_max), traj_(traj) {
+PidController::PidController(const RobotParams& model, Trajectory traj, const PidConfig& cfg)
+    : cfg_(cfg), u_max_(model.u_max), traj_(std::move(traj)) {
   cfg_.validate();
-  if (traj.samples.empty()) throw std::invalid_argument("pid: empty trajectory");
+  if (traj_.samples.empty()) throw std::invalid_argument("pid: empty trajectory");
 }
 
-void PidController::reset() { integral_.setZero(); }
+void PidController::reset() {
+  integral_.setZero();
+  started_ = false;
+}
 
-StepStatus PidController::step(std::size_t k, const JointState& meas, ControlTick& out) {
-  const auto t0 = std::chrono::steady_clock::now();
+StepStatus PidController::step(const JointState& meas, ControlTick& out) {
   out = ControlTick{};
   if (!finite(meas)) return StepStatus::Error;
-  const auto& s = traj_.samples[std::min(k, traj_.samples.size() - 1)];
-  const Vec2 e = s.q - meas.q;
-  const Vec2 ed = s.qd - meas.qd;
-  const Vec2 u_raw = s.u_ff + cfg_.kp.cwiseProduct(e) + integral_ + cfg_.kd.cwiseProduct(ed);
-  out.u = saturate(u_raw, u_max_);
-  out.constrained = out.u != u_raw;
-  // Integrate after computing u: the integral term acts from the next sample on (forward Euler).
-  Vec2 di = cfg_.ki.cwiseProduct(e) * traj_.dt;
-  if (cfg_.anti_windup) {
-    for (int i = 0; i < 2; ++i) {
-      if (cfg_.kp[i] > 0.0) di[i] += (out.u[i] - u_raw[i]) * traj_.dt / cfg_.tracking_time;
-    }
-  }
-  integral_ += di;
-  out.solve_time = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const auto& s = traj_.samples[sample_index(meas.t, traj_.dt, traj_.samples.size())];
+  // The integral of the first sample spans one nominal period, as it always has.
+  const double h = elapsed_since(started_, t_prev_, meas.t, traj_.dt);
+  pid_law(cfg_, u_max_, s, meas, h, integral_, out);
+  return StepStatus::Ok;
+}
+
+HoldController::HoldController(const RobotParams& model, const PidConfig& cfg, double dt)
+    : cfg_(cfg), u_max_(model.u_max), dt_(dt), model_(model) {
+  cfg_.validate();
+  if (!(dt > 0.0)) throw std::invalid_argument("hold: expected a period > 0 s");
+  set_target(Vec2::Zero());
+}
+
+void HoldController::reset() {
+  integral_.setZero();
+  started_ = false;
+}
+
+void HoldController::set_target(const Vec2& q) {
+  hold_ = TrajectorySample{};
+  hold_.q = q;
+  hold_.u_ff = inverse_dynamics(model_, q, Vec2::Zero(), Vec2::Zero());
+  reset();
+}
+
+StepStatus HoldController::step(const JointState& meas, ControlTick& out) {
+  out = ControlTick{};
+  if (!finite(meas)) return StepStatus::Error;
+  const double h = elapsed_since(started_, t_prev_, meas.t, dt_);
+  pid_law(cfg_, u_max_, hold_, meas, h, integral_, out);
   return StepStatus::Ok;
 }
 

@@ -61,21 +61,50 @@ void StateEstimator::reset(const Vec4& x0) {
 
 void StateEstimator::predict(const Vec2& u, const Mat4& A_d, const Mat42& B_d) {
   const Vec2 u_eff = cfg_.disturbance ? Vec2(u + d_) : u;
-  const double h = dt_ / substeps_;
-  for (int i = 0; i < substeps_; ++i) {
+  propagate_mean(u_eff, dt_, substeps_);
+  propagate_covariance(A_d, B_d, 1.0);
+}
+
+void StateEstimator::predict(const Vec2& u, const Mat4& A_d, const Mat42& B_d, double h) {
+  if (std::abs(h - dt_) <= 1e-9 * dt_) {
+    predict(u, A_d, B_d);
+    return;
+  }
+  if (!(h > 0.0)) return;  // a repeated or out-of-order stamp: nothing has passed
+  const Vec2 u_eff = cfg_.disturbance ? Vec2(u + d_) : u;
+  propagate_mean(u_eff, h, static_cast<int>(std::ceil(h / cfg_.max_substep - 1e-9)));
+  propagate_covariance(A_d, B_d, h / dt_);
+}
+
+void StateEstimator::propagate_mean(const Vec2& u_eff, double span, int substeps) {
+  const double h = span / substeps;
+  for (int i = 0; i < substeps; ++i) {
     const Vec4 k1 = state_derivative(model_, x_, u_eff);
     const Vec4 k2 = state_derivative(model_, x_ + 0.5 * h * k1, u_eff);
     const Vec4 k3 = state_derivative(model_, x_ + 0.5 * h * k2, u_eff);
     const Vec4 k4 = state_derivative(model_, x_ + h * k3, u_eff);
     x_ += h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
   }
-  // Jacobian of [x; d] -> [x+; d+]: [A_d B_d; 0 I] (d acts through the input matrix).
+}
+
+void StateEstimator::propagate_covariance(const Mat4& A_d, const Mat42& B_d, double scale) {
+  // Jacobian of [x; d] -> [x+; d+]: [A_d B_d; 0 I] (d acts through the input matrix). Off the
+  // nominal period, A_d ~ I + A h and B_d ~ B h are scaled to first order, as is the noise.
   Mat6 Phi = Mat6::Identity();
-  Phi.topLeftCorner<4, 4>() = A_d;
-  if (cfg_.disturbance) Phi.topRightCorner<4, 2>() = B_d;
+  if (scale == 1.0) {
+    Phi.topLeftCorner<4, 4>() = A_d;
+    if (cfg_.disturbance) Phi.topRightCorner<4, 2>() = B_d;
+  } else {
+    Phi.topLeftCorner<4, 4>() = Mat4::Identity() + (A_d - Mat4::Identity()) * scale;
+    if (cfg_.disturbance) Phi.topRightCorner<4, 2>() = B_d * scale;
+  }
   const Mat6 P = P_;
   P_.noalias() = Phi * P * Phi.transpose();
-  P_ += Qd_;
+  if (scale == 1.0) {
+    P_ += Qd_;
+  } else {
+    P_ += Qd_ * scale;
+  }
 }
 
 void StateEstimator::update(const JointState& meas) {

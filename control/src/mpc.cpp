@@ -1,7 +1,6 @@
 #include "armop/control/mpc.hpp"
 
 #include <algorithm>
-#include <chrono>
 #include <cmath>
 #include <limits>
 #include <stdexcept>
@@ -219,12 +218,15 @@ Vec2 MpcController::fallback_input(std::size_t k) const {
   return u_prev_;
 }
 
-StepStatus MpcController::step(std::size_t k, const JointState& meas, ControlTick& out) {
-  const auto t_start = std::chrono::steady_clock::now();
+StepStatus MpcController::step(const JointState& meas, ControlTick& out) {
+  const double t_start = clock_now();
   ++stats_.steps;
   out = ControlTick{};
   out.u = u_prev_;
-  if (!meas.q.allFinite() || !meas.qd.allFinite()) return StepStatus::Error;
+  if (!meas.q.allFinite() || !meas.qd.allFinite() || !std::isfinite(meas.t)) {
+    return StepStatus::Error;
+  }
+  const std::size_t k = sample_index(meas.t, cfg_.dt, ltv_.size());
 
   Vec4 y;
   y << meas.q, meas.qd;
@@ -233,9 +235,10 @@ StepStatus MpcController::step(std::size_t k, const JointState& meas, ControlTic
     if (!started_) {
       est_.reset(y);
     } else {
-      // One prediction per call: step() runs once per sample with the input of the last call.
+      // One prediction per call, over the time since the last measurement, with the input of
+      // the last call (held since then).
       const LtvSample& prev = ltv_.at(last_k_);
-      est_.predict(u_prev_, prev.A_d, prev.B_d);
+      est_.predict(u_prev_, prev.A_d, prev.B_d, meas.t - t_prev_);
       est_.update(meas);
     }
   }
@@ -252,9 +255,15 @@ StepStatus MpcController::step(std::size_t k, const JointState& meas, ControlTic
   const Vec2 u_prev_ref = varying && k > 0 ? ltv_.at(k - 1).u_ff : s0.u_ff;
   xi0.tail<2>() = u_prev_ - u_prev_ref;
 
+  const double t_estimated = clock_now();
   build_qp(k, xi0, d_hat);
   if (started_) shift_working_set();
+  const double t_built = clock_now();
   const QpStatus status = solver_.solve(H_, d_, F(), lb_, ub_, lbA(), ubA());
+  const double t_solved = clock_now();
+  out.t_estimate = t_estimated - t_start;
+  out.t_build = t_built - t_estimated;
+  out.t_solve = t_solved - t_built;
   out.iterations = solver_.iterations();
   out.qp_status = static_cast<int>(status);
   if (observer_ != nullptr) {
@@ -294,9 +303,8 @@ StepStatus MpcController::step(std::size_t k, const JointState& meas, ControlTic
   out.u = u;
   u_prev_ = u;
   last_k_ = k;
+  t_prev_ = meas.t;
   started_ = true;
-  out.solve_time =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
   return result;
 }
 

@@ -169,4 +169,9 @@ void SimulatedRobot::safe_stop() {
   braked_ = true;
 }
 
+RobotStatus SimulatedRobot::release() {
+  braked_ = false;
+  return RobotStatus::Ok;
+}
+
 }  // namespace armop::control

@@ -1,12 +1,18 @@
 #include "armop/server/simulation.hpp"
 
+#include <atomic>
+#include <chrono>
 #include <cstdio>
 #include <fstream>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <stdexcept>
+#include <thread>
 
 #include "armop/control/baselines.hpp"
+#include "armop/control/loop.hpp"
+#include "armop/control/spsc_ring.hpp"
+#include "armop/model/error.hpp"
 
 namespace armop {
 namespace {
@@ -26,19 +32,79 @@ nlohmann::json vector_json(const Eigen::Ref<const Eigen::VectorXd>& v) {
   return to_json_array(Eigen::Map<const Eigen::MatrixXd>(v.data(), 1, v.size()));
 }
 
-class JsonLinesQpWriter final : public control::QpObserver {
- public:
-  explicit JsonLinesQpWriter(const std::string& path) : out_(path, std::ios::trunc) {
-    if (!out_) throw std::runtime_error(path + ": cannot write the QP dump");
+// A condensed QP copied out of the controller's workspace, so that the JSON is written on the
+// writer thread, not the loop's. Slots are sized once for the controller's QP.
+struct QpCopy {
+  std::size_t k = 0;
+  Eigen::MatrixXd H, F;
+  Eigen::VectorXd d, lbA, ubA, lb, ub, w;
+  Eigen::Index w_size = 0;
+  control::QpStatus status = control::QpStatus::Solved;
+};
+
+class QpDumpRing final : public control::QpObserver {
+  static QpCopy sized(Eigen::Index n, Eigen::Index m) {
+    QpCopy c;
+    c.H.resize(n, n);
+    c.F.resize(m, n);
+    c.d.resize(n);
+    c.lb.resize(n);
+    c.ub.resize(n);
+    c.w.resize(n);
+    c.lbA.resize(m);
+    c.ubA.resize(m);
+    return c;
   }
-  void on_qp(const control::CondensedQp& qp) override { out_ << qp_to_json(qp) << '\n'; }
-  void finish(const std::string& path) {
-    out_.flush();
-    if (!out_) throw std::runtime_error(path + ": writing the QP dump failed");
+
+ public:
+  QpDumpRing(Eigen::Index n, Eigen::Index m, std::size_t capacity)
+      : ring_(capacity, sized(n, m)) {}
+  // Simulated time has no deadline: when the writer falls behind, the loop waits for it rather
+  // than lose a QP of the dump.
+  void on_qp(const control::CondensedQp& qp) override {
+    QpCopy* slot;
+    while ((slot = ring_.producer_slot()) == nullptr) std::this_thread::yield();
+    slot->k = qp.k;
+    slot->H = qp.H;
+    slot->F = qp.F;
+    slot->d = qp.d;
+    slot->lbA = qp.lbA;
+    slot->ubA = qp.ubA;
+    slot->lb = qp.lb;
+    slot->ub = qp.ub;
+    slot->w_size = qp.w.size();
+    slot->w.head(qp.w.size()) = qp.w;
+    slot->status = qp.status;
+    ring_.publish();
+  }
+  /// Writer thread: writes what is queued; false when nothing was.
+  bool drain(std::ostream& out) {
+    bool any = false;
+    while (QpCopy* q = ring_.consumer_slot()) {
+      out << qp_to_json(control::CondensedQp{q->k, q->H, q->d, q->F, q->lbA, q->ubA, q->lb, q->ub,
+                                             q->w.head(q->w_size), q->status})
+          << '\n';
+      ring_.pop();
+      any = true;
+    }
+    return any;
   }
 
  private:
-  std::ofstream out_;
+  control::SpscRing<QpCopy> ring_;
+};
+
+// Hands samples to the writer thread; waits when the ring is full (simulated time only).
+class WaitingRingSink final : public control::SampleSink {
+ public:
+  explicit WaitingRingSink(control::SpscRing<control::RunLogRow>& ring) : ring_(ring) {}
+  bool on_sample(const control::RunLogRow& row) override {
+    while (!ring_.try_push(row)) std::this_thread::yield();
+    return true;
+  }
+
+ private:
+  control::SpscRing<control::RunLogRow>& ring_;
 };
 
 // A trajectory from a file is operator input: refuse what the robot must never be asked to do.
@@ -105,7 +171,7 @@ SimulationResult simulate(const Scene& scene, const Trajectory& planned,
   SimulationResult result;
   result.dt = dt;
   std::unique_ptr<control::Controller> controller;
-  std::unique_ptr<JsonLinesQpWriter> dump;
+  control::MpcController* mpc_ptr = nullptr;
   if (kind == "ff") {
     controller = std::make_unique<control::FeedForwardController>(scene.robot, traj);
     result.controller = "ff (feed-forward only, eq. 12)";
@@ -128,10 +194,7 @@ SimulationResult simulate(const Scene& scene, const Trajectory& planned,
       result.warnings.emplace_back(w);
     }
     auto mpc = std::make_unique<control::MpcController>(scene.robot, traj, cfg);
-    if (req.dump_qp_path) {
-      dump = std::make_unique<JsonLinesQpWriter>(*req.dump_qp_path);
-      mpc->set_qp_observer(dump.get());
-    }
+    mpc_ptr = mpc.get();
     char buf[160];
     std::snprintf(buf, sizeof buf, "mpc (%s prediction, N=%d%s%s)",
                   control::to_string(cfg.prediction), cfg.horizon,
@@ -142,10 +205,53 @@ SimulationResult simulate(const Scene& scene, const Trajectory& planned,
 
   control::SimulatedRobot robot(scene.robot,
                                 req.ideal_plant ? control::PlantConfig::ideal() : scene.plant);
-  control::ClosedLoop loop(scene.robot, traj);
-  result.summary = loop.run(*controller, robot);
-  if (dump) dump->finish(*req.dump_qp_path);
-  result.log.assign(loop.log().begin(), loop.log().end());
+  control::place_at_start(robot, traj);
+  control::RunProgram program;
+  program.segments.push_back(control::RunSegment::owning(control::RunPhase::Trajectory, traj,
+                                                         std::move(controller)));
+
+  // The loop hands rows (and QPs) to a writer thread through rings; the writer keeps the log,
+  // the metrics and the QP dump, so nothing on the loop's thread writes or allocates.
+  control::SpscRing<control::RunLogRow> rows(1024);
+  WaitingRingSink sink(rows);
+  std::unique_ptr<QpDumpRing> qp_ring;
+  std::ofstream qp_out;
+  if (mpc_ptr != nullptr && req.dump_qp_path) {
+    qp_out.open(*req.dump_qp_path, std::ios::trunc);
+    if (!qp_out) throw Error(ErrorKind::Io, "dump_qp", *req.dump_qp_path + ": cannot write the QP dump");
+    qp_ring = std::make_unique<QpDumpRing>(mpc_ptr->qp_variables(), mpc_ptr->qp_constraints(), 64);
+    mpc_ptr->set_qp_observer(qp_ring.get());
+  }
+  control::RunMetrics metrics(traj.samples.size());
+  result.log.reserve(traj.samples.size());
+  std::atomic<bool> loop_done{false};
+  std::thread writer([&] {
+    control::RunLogRow row;
+    for (;;) {
+      const bool finished = loop_done.load(std::memory_order_acquire);
+      bool any = false;
+      while (rows.try_pop(row)) {
+        result.log.push_back(row);
+        metrics.add(row);
+        any = true;
+      }
+      if (qp_ring) any = qp_ring->drain(qp_out) || any;
+      if (finished && !any) break;
+      if (!any) std::this_thread::sleep_for(std::chrono::microseconds(200));
+    }
+  });
+  control::SimulatedClock clock(robot, dt);
+  control::LoopRunner runner(scene.robot, robot, &robot, clock, sink);
+  const control::LoopStatus status = runner.run(program);
+  loop_done.store(true, std::memory_order_release);
+  writer.join();
+  result.summary = control::finish_summary(metrics, status, runner.stop_reason());
+  if (qp_ring) {
+    qp_out.flush();
+    if (!qp_out) {
+      throw Error(ErrorKind::Io, "dump_qp", *req.dump_qp_path + ": writing the QP dump failed");
+    }
+  }
   return result;
 }
 

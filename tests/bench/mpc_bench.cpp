@@ -40,7 +40,7 @@ void BM_MpcStep(benchmark::State& state) {
   std::size_t k = 0;
   control::ControlTick tick;
   for (auto _ : state) {
-    benchmark::DoNotOptimize(mpc.step(k, meas[k], tick));
+    benchmark::DoNotOptimize(mpc.step(meas[k], tick));
     benchmark::DoNotOptimize(tick.u.data());
     if (++k == meas.size()) {
       state.PauseTiming();

@@ -79,9 +79,10 @@ TEST(ClosedLoop, LogColumnsAreConsistentWithTheTrajectory) {
 TEST(ClosedLoop, StopRequestEndsTheRunWithASafeStop) {
   PidRun r;
   auto& [p, traj, robot, pid, loop] = r;
-  std::atomic<bool> stop{true};
+  std::stop_source stop;
+  stop.request_stop();
   LoopOptions opts;
-  opts.stop_request = &stop;
+  opts.stop = stop.get_token();
   const RunSummary s = loop.run(pid, robot, opts);
   EXPECT_FALSE(s.completed);
   EXPECT_EQ(s.stop_reason, "stopped by request");
@@ -101,7 +102,8 @@ TEST(ClosedLoop, PacedRunFollowsTheWallClock) {
       std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   EXPECT_TRUE(s.completed);
   EXPECT_GE(elapsed, traj.duration() - 1e-3);
-  EXPECT_NEAR(robot.time(), traj.duration() + traj.dt, 1e-9);
+  // The plant lives on the wall clock: it has been integrated up to the last sample's wake-up.
+  EXPECT_GE(robot.time(), traj.duration() - 1e-9);
 }
 
 TEST(ClosedLoop, RunAllocatesNothingAfterSetup) {

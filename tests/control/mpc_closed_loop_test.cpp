@@ -37,7 +37,7 @@ LoopResult run(const MpcConfig* cfg, const PlantConfig& plant, double dt) {
     Vec2 u = traj.samples[k].u_ff;
     if (mpc) {
       ControlTick tick;
-      EXPECT_NE(mpc->step(k, m, tick), StepStatus::Error);
+      EXPECT_NE(mpc->step(m, tick), StepStatus::Error);
       u = tick.u;
     }
     EXPECT_EQ(robot.apply_currents(u), RobotStatus::Ok);

@@ -15,6 +15,12 @@
 namespace armop::control {
 namespace {
 
+// Controllers step on the measurement's time: sample k of a 20 ms trajectory is at k * 0.02 s.
+JointState stamp(JointState m, std::size_t k, double dt = 0.02) {
+  m.t = static_cast<double>(k) * dt;
+  return m;
+}
+
 struct Fixture {
   RobotParams p;
   Trajectory traj = test::scenario2_trajectory(p, 0.02);
@@ -154,7 +160,7 @@ TEST(Mpc, UnconstrainedMoveEqualsDirectLeastSquaresOfTheSameCost) {
       }
       const Eigen::VectorXd w_ls = J.colPivHouseholderQr().solve(-r0.residual);
       ControlTick tick;
-      ASSERT_EQ(mpc.step(k, meas, tick), StepStatus::Ok);
+      ASSERT_EQ(mpc.step(stamp(meas, k), tick), StepStatus::Ok);
       const Vec2 u_expected = f.traj.samples[k].u_ff + xi0.tail<2>() + w_ls.head<2>();
       EXPECT_LT((tick.u - u_expected).norm(), 1e-8) << to_string(pred);
       EXPECT_FALSE(tick.constrained);
@@ -174,7 +180,7 @@ TEST(Mpc, InputBoxIsHonouredAndReportedWhenFeedForwardExceedsIt) {
     JointState m;
     ASSERT_EQ(robot.read_state(m), RobotStatus::Ok);
     ControlTick tick;
-    ASSERT_EQ(mpc.step(k, m, tick), StepStatus::Ok) << "k " << k;
+    ASSERT_EQ(mpc.step(stamp(m, k), tick), StepStatus::Ok) << "k " << k;
     EXPECT_LE(tick.u.cwiseAbs().maxCoeff(), 1.0 + 1e-9);
     if (tick.constrained) ++constrained;
     ASSERT_EQ(robot.apply_currents(tick.u), RobotStatus::Ok);
@@ -216,7 +222,7 @@ TEST(Mpc, InfeasibleStateBoxFallsBackToThePreviousPlanShiftedAndCountsIt) {
   m.q = f.traj.samples[k].q;
   m.qd = f.traj.samples[k].qd;
   ControlTick tick;
-  ASSERT_EQ(mpc.step(k, m, tick), StepStatus::Ok);
+  ASSERT_EQ(mpc.step(stamp(m, k), tick), StepStatus::Ok);
   ASSERT_EQ(rec.last_status, QpStatus::Solved);
   // The plan's second move in absolute currents (eq. 31 one sample later).
   const Vec2 du_prev = f.traj.samples[0].u_ff - f.traj.samples[k - 1].u_ff;
@@ -224,7 +230,7 @@ TEST(Mpc, InfeasibleStateBoxFallsBackToThePreviousPlanShiftedAndCountsIt) {
       f.traj.samples[k + 1].u_ff + du_prev + rec.last_w.head<2>() + rec.last_w.segment<2>(2);
   // Far beyond the joint limit: no input brings the state back inside within one sample.
   m.q[0] = f.p.q_max[0] + 0.5;
-  ASSERT_EQ(mpc.step(k + 1, m, tick), StepStatus::Fallback);
+  ASSERT_EQ(mpc.step(stamp(m, k + 1), tick), StepStatus::Fallback);
   EXPECT_EQ(rec.last_status, QpStatus::Infeasible);
   EXPECT_LT((tick.u - planned).norm(), 1e-12);
   EXPECT_EQ(mpc.stats().fallbacks, 1u);
@@ -240,7 +246,7 @@ TEST(Mpc, NonFiniteMeasurementIsAnError) {
   JointState m;
   m.q = Vec2(std::nan(""), 0.0);
   ControlTick tick;
-  EXPECT_EQ(mpc.step(0, m, tick), StepStatus::Error);
+  EXPECT_EQ(mpc.step(stamp(m, 0), tick), StepStatus::Error);
 }
 
 TEST(Mpc, HorizonFiftyTracksExactMeasurementsWithFeedForwardSizedMoves) {
@@ -259,7 +265,7 @@ TEST(Mpc, HorizonFiftyTracksExactMeasurementsWithFeedForwardSizedMoves) {
     m.q = f.traj.samples[k].q;
     m.qd = f.traj.samples[k].qd;
     ControlTick tick;
-    ASSERT_EQ(mpc.step(k, m, tick), StepStatus::Ok) << "k " << k;
+    ASSERT_EQ(mpc.step(stamp(m, k), tick), StepStatus::Ok) << "k " << k;
     // On the reference the time-varying prediction needs only small corrections.
     EXPECT_LT((tick.u - f.traj.samples[k].u_ff).norm(), 0.05) << "k " << k;
   }
@@ -276,7 +282,7 @@ TEST(Mpc, ResetReproducesTheSameRun) {
       JointState m;
       EXPECT_EQ(robot.read_state(m), RobotStatus::Ok);
       ControlTick tick;
-      EXPECT_EQ(mpc.step(k, m, tick), StepStatus::Ok);
+      EXPECT_EQ(mpc.step(stamp(m, k), tick), StepStatus::Ok);
       EXPECT_EQ(robot.apply_currents(tick.u), RobotStatus::Ok);
       robot.advance(0.02);
       sum += tick.u;
@@ -310,7 +316,7 @@ TEST(Mpc, StepDoesNotAllocateOverThousandsOfClosedLoopTicks) {
         (void)robot.read_state(m);
         if (i == ticks / 2) m.q[0] = f.p.q_max[0] + 0.5;  // one infeasible QP: the fallback path
         ControlTick tick;
-        (void)mpc.step(k, m, tick);
+        (void)mpc.step(stamp(m, k), tick);
         (void)robot.apply_currents(tick.u);
         robot.advance(0.02);
       }

@@ -12,17 +12,17 @@ class ConfigNode;
 
 namespace armop::control {
 
-/// u(k) = u_ff(k), saturated. Keeps a reference to the trajectory (it must outlive the controller).
+/// u(k) = u_ff(k), saturated. Owns a copy of the trajectory.
 class FeedForwardController final : public Controller {
  public:
-  FeedForwardController(const RobotParams& model, const Trajectory& traj);
+  FeedForwardController(const RobotParams& model, Trajectory traj);
   const char* name() const override { return "ff"; }
   void reset() override {}
-  [[nodiscard]] StepStatus step(std::size_t k, const JointState& meas, ControlTick& out) override;
+  [[nodiscard]] StepStatus step(const JointState& meas, ControlTick& out) override;
 
  private:
   Vec2 u_max_;
-  const Trajectory& traj_;
+  Trajectory traj_;
 };
 
 /// Per-joint PID gains in motor-current units, and the anti-windup choice.
@@ -41,18 +41,45 @@ struct PidConfig {
 PidConfig load_pid_config(const ConfigNode& pid);
 
 /// u = sat(u_ff + kp e + ki int(e) + kd de/dt), e = q_des - q, de/dt = qd_des - qd (measured).
+/// Owns a copy of the trajectory; the integral advances by the time between measurements.
 class PidController final : public Controller {
  public:
-  PidController(const RobotParams& model, const Trajectory& traj, const PidConfig& cfg);
+  PidController(const RobotParams& model, Trajectory traj, const PidConfig& cfg);
   const char* name() const override { return "pid"; }
   void reset() override;
-  [[nodiscard]] StepStatus step(std::size_t k, const JointState& meas, ControlTick& out) override;
+  [[nodiscard]] StepStatus step(const JointState& meas, ControlTick& out) override;
 
  private:
   PidConfig cfg_;
   Vec2 u_max_;
-  const Trajectory& traj_;
+  Trajectory traj_;
   Vec2 integral_ = Vec2::Zero();  ///< ki * int(e) [A]
+  bool started_ = false;
+  double t_prev_ = 0.0;
+};
+
+/// Holds the arm at a target pose between runs: PID about the target with the model's gravity
+/// torque as feed-forward (inverse dynamics at rest), the scene's PID gains. set_target() is
+/// allocation-free, so the loop can re-target it when a run ends.
+class HoldController final : public Controller {
+ public:
+  HoldController(const RobotParams& model, const PidConfig& cfg, double dt);
+  const char* name() const override { return "hold"; }
+  void reset() override;
+  /// Holds `q` [rad] from now on (resets the integrator). Allocation-free.
+  void set_target(const Vec2& q);
+  const Vec2& target() const { return hold_.q; }
+  [[nodiscard]] StepStatus step(const JointState& meas, ControlTick& out) override;
+
+ private:
+  PidConfig cfg_;
+  Vec2 u_max_;
+  TrajectorySample hold_;  ///< target pose at rest with its gravity feed-forward
+  Vec2 integral_ = Vec2::Zero();
+  double dt_;
+  double t_prev_ = 0.0;
+  bool started_ = false;
+  RobotParams model_;
 };
 
 }  // namespace armop::control

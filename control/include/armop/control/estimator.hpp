@@ -51,6 +51,11 @@ class StateEstimator {
   /// Time update over one sample under the input u [A] held since the last update; A_d, B_d are
   /// the discrete Jacobians of the sample's operating point (eq. 21). Allocation-free.
   void predict(const Vec2& u, const Mat4& A_d, const Mat42& B_d);
+  /// Time update over h [s] (the time since the last update, e.g. a late answer). Within 1e-9 dt
+  /// of dt this is exactly predict(u, A_d, B_d); otherwise the mean is integrated over h and the
+  /// covariance uses the first-order scaling of the one-sample Jacobians and noise to h.
+  /// Allocation-free.
+  void predict(const Vec2& u, const Mat4& A_d, const Mat42& B_d, double h);
   /// Measurement update with the encoder reading. Allocation-free.
   void update(const JointState& meas);
 
@@ -72,6 +77,9 @@ class StateEstimator {
   Mat6 Qd_ = Mat6::Zero();      // discrete process noise
   Mat4 Rm_ = Mat4::Identity();  // measurement noise
   int substeps_ = 1;
+
+  void propagate_mean(const Vec2& u_eff, double span, int substeps);
+  void propagate_covariance(const Mat4& A_d, const Mat42& B_d, double scale);
 };
 
 }  // namespace armop::control

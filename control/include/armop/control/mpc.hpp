@@ -158,9 +158,10 @@ class MpcController final : public Controller {
   /// Back to before sample 0: u(-1) = u_ff(0), no previous plan, estimator restarted at the next
   /// measurement, solver cold, stats cleared. Allocation-free.
   void reset() override;
-  /// Algorithm 1 at sample k. Ok, Fallback (see above) or Error (non-finite measurement or
+  /// Algorithm 1 at the sample k nearest to meas.t; the estimator predicts over the time since
+  /// the previous measurement. Ok, Fallback (see above) or Error (non-finite measurement or
   /// estimate; out.u is then the previous input). Allocation-free (without an observer).
-  [[nodiscard]] StepStatus step(std::size_t k, const JointState& meas, ControlTick& out) override;
+  [[nodiscard]] StepStatus step(const JointState& meas, ControlTick& out) override;
 
   /// Attaches a non-owning observer (nullptr detaches); it must outlive its attachment.
   void set_qp_observer(QpObserver* observer) { observer_ = observer; }
@@ -232,6 +233,7 @@ class MpcController final : public Controller {
   // Loop state.
   bool started_ = false;
   std::size_t last_k_ = 0;
+  double t_prev_ = 0.0;  // time of the previous measurement [s]
   Vec2 u_prev_ = Vec2::Zero();
   Vec4 x_used_ = Vec4::Zero();
   Eigen::VectorXd plan_;  // absolute inputs u(k_plan + j), j = 0..N-1 [A]

@@ -30,6 +30,9 @@ class RobotBackend {
   [[nodiscard]] virtual RobotStatus apply_currents(const Vec2& u) = 0;
   /// Brings the robot to a safe stop (zero current, brakes where the hardware has them).
   virtual void safe_stop() = 0;
+  /// Releases a safe stop so that commands are accepted again (brakes off). Fault if the backend
+  /// cannot (a latched hardware fault). Not called on the loop's thread while a run goes.
+  [[nodiscard]] virtual RobotStatus release() = 0;
 };
 
 }  // namespace armop::control

@@ -61,7 +61,8 @@ class RunMetrics {
   explicit RunMetrics(std::size_t capacity);
   void reset();
   void add(const RunLogRow& row);
-  /// The summary so far (sorts a copy of the step times: call it off the loop's thread).
+  /// The summary so far (sorts the step times into scratch storage: call it off the loop's thread,
+  /// from one thread at a time). Allocation-free within the capacity.
   [[nodiscard]] RunSummary summary() const;
 
  private:
@@ -69,6 +70,7 @@ class RunMetrics {
   double sum_e_ = 0.0, sum_e_true_ = 0.0, sum_it_ = 0.0;
   RunSummary s_;
   std::vector<double> solve_times_;
+  mutable std::vector<double> sorted_;
 };
 
 /// The CSV header of a run log; starts with the contract columns

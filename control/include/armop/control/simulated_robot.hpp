@@ -6,6 +6,7 @@
 // advance(): as fast as the CPU allows, or paced to the wall clock by the loop.
 #include <array>
 
+#include "armop/control/loop.hpp"
 #include "armop/control/robot.hpp"
 #include "armop/model/robot_params.hpp"
 
@@ -37,7 +38,7 @@ PlantConfig load_plant_config(const ConfigNode& plant);
 /// The plant's true parameters: the model with the mismatch of `cfg` applied.
 RobotParams plant_truth(const RobotParams& model, const PlantConfig& cfg);
 
-class SimulatedRobot final : public RobotBackend {
+class SimulatedRobot final : public RobotBackend, public GroundTruth {
  public:
   static constexpr int kMaxPendingCommands = 256;  ///< commands in flight within io_delay
 
@@ -55,7 +56,11 @@ class SimulatedRobot final : public RobotBackend {
   /// Zero current and the modules' holding brakes engaged: the arm stops where it is and stays
   /// there until reset().
   void safe_stop() override;
+  /// Brakes off; the arm moves under gravity and the commanded current again.
+  [[nodiscard]] RobotStatus release() override;
   bool braked() const { return braked_; }
+  /// True angles in encoder convention (true angle - joint offset), unquantised.
+  Vec2 true_angles() const override { return x_.head<2>() - cfg_.joint_offsets; }
 
   double time() const { return t_; }
   const Vec4& true_state() const { return x_; }

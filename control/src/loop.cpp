@@ -1,0 +1,226 @@
+#include "armop/control/loop.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+#include <thread>
+
+#include "armop/model/kinematics.hpp"
+
+namespace armop::control {
+
+const char* to_string(LoopStatus s) {
+  switch (s) {
+    case LoopStatus::Running: return "running";
+    case LoopStatus::Completed: return "completed";
+    case LoopStatus::Stopped: return "stopped";
+    case LoopStatus::Faulted: return "faulted";
+  }
+  return "?";
+}
+
+RunSegment RunSegment::owning(RunPhase phase, Trajectory traj, std::unique_ptr<Controller> c) {
+  RunSegment s;
+  s.phase = phase;
+  s.trajectory = std::move(traj);
+  s.controller = c.get();
+  s.owned = std::move(c);
+  return s;
+}
+
+RunSegment RunSegment::lending(RunPhase phase, Trajectory traj, Controller& c) {
+  RunSegment s;
+  s.phase = phase;
+  s.trajectory = std::move(traj);
+  s.controller = &c;
+  return s;
+}
+
+std::size_t RunProgram::total_samples() const {
+  std::size_t n = 0;
+  for (const RunSegment& s : segments) n += s.trajectory.samples.size();
+  return n;
+}
+
+LoopClock::LoopClock(double period) : period_(period) {
+  if (!(period > 0.0)) throw std::invalid_argument("loop clock: expected a period > 0 s");
+}
+
+double SimulatedClock::wait_for_tick(std::uint64_t k) {
+  // Advance tick by tick with the same period, so the plant integrates exactly the steps a
+  // hand-written simulation loop would.
+  for (; tick_ < k; ++tick_) advance_(plant_, period());
+  return 0.0;
+}
+
+double SimulatedClock::now() const {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch())
+      .count();
+}
+
+WallClock::WallClock(double period) : LoopClock(period), start_(std::chrono::steady_clock::now()) {}
+
+void WallClock::start() {
+  start_ = std::chrono::steady_clock::now();
+  advanced_ = 0.0;
+}
+
+double WallClock::wait_for_tick(std::uint64_t k) {
+  using Clock = std::chrono::steady_clock;
+  const Clock::time_point due =
+      start_ + std::chrono::duration_cast<Clock::duration>(
+                   std::chrono::duration<double>(static_cast<double>(k) * period()));
+  std::this_thread::sleep_until(due);
+  const Clock::time_point woke = Clock::now();
+  if (plant_ != nullptr) {
+    const double t = std::chrono::duration<double>(woke - start_).count();
+    advance_(plant_, t - advanced_);
+    advanced_ = t;
+  }
+  return std::max(0.0, std::chrono::duration<double>(woke - due).count());
+}
+
+double WallClock::now() const {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
+}
+
+LoopRunner::LoopRunner(const RobotParams& model, RobotBackend& robot, const GroundTruth* truth,
+                       LoopClock& clock, SampleSink& sink)
+    : model_(model), robot_(robot), truth_(truth), clock_(clock), sink_(sink) {}
+
+void LoopRunner::begin(RunProgram& program) {
+  for (RunSegment& s : program.segments) {
+    s.controller->reset();
+    s.controller->set_step_clock(&clock_);
+  }
+  program_ = program.segments.empty() ? nullptr : &program;
+  segment_ = 0;
+  segment_k_ = 0;
+  run_k_ = 0;
+  segment_started_ = false;
+  stop_reason_ = "";
+  phase_ = program_ != nullptr ? program.segments.front().phase : RunPhase::Trajectory;
+}
+
+LoopStatus LoopRunner::end_program(LoopStatus status, const char* reason, bool safe_stop) {
+  if (safe_stop) robot_.safe_stop();
+  stop_reason_ = reason;
+  program_ = nullptr;
+  return status;
+}
+
+LoopStatus LoopRunner::tick(Controller* idle, const std::stop_token& stop) {
+  if (!started_) {
+    clock_.start();
+    started_ = true;
+  }
+  if (program_ != nullptr && stop.stop_requested()) {
+    return end_program(LoopStatus::Stopped, "stopped by request", true);
+  }
+  const double lateness = clock_.wait_for_tick(tick_);
+  const double t_woke = clock_.now();
+  ++tick_;
+  ++timing_.ticks;
+  timing_.last_lateness = lateness;
+  timing_.max_lateness = std::max(timing_.max_lateness, lateness);
+
+  const bool read_ok = robot_.read_state(meas_) == RobotStatus::Ok;
+  const double t_read = clock_.now();
+  if (program_ == nullptr) {
+    if (read_ok && idle != nullptr) {
+      ControlTick tick;
+      if (idle->step(meas_, tick) == StepStatus::Ok &&
+          robot_.apply_currents(tick.u) == RobotStatus::Ok) {
+        u_ = tick.u;
+      }
+    }
+    return LoopStatus::Running;
+  }
+  if (!read_ok) return end_program(LoopStatus::Faulted, "robot fault while reading the state", true);
+
+  RunSegment& seg = program_->segments[segment_];
+  if (!segment_started_) {
+    segment_t0_ = meas_.t;
+    segment_started_ = true;
+    phase_ = seg.phase;
+  }
+  const std::vector<TrajectorySample>& samples = seg.trajectory.samples;
+  JointState meas = meas_;
+  meas.t -= segment_t0_;  // on the segment's trajectory time axis
+  ControlTick tick;
+  const StepStatus status = seg.controller->step(meas, tick);
+  const double t_stepped = clock_.now();
+  const TrajectorySample& s = samples[sample_index(meas.t, seg.trajectory.dt, samples.size())];
+
+  RunLogRow row;
+  row.t = s.t;
+  if (seg.phase == RunPhase::Approach) {
+    // Approach samples lead up to the trajectory's t = 0 (the next segment's first sample).
+    row.t = s.t - seg.trajectory.duration() - seg.trajectory.dt;
+  }
+  row.q_des = s.q;
+  row.qd_des = s.qd;
+  row.q = meas_.q;
+  row.qd = meas_.qd;
+  row.u = tick.u;
+  row.u_ff = s.u_ff;
+  row.q_true = truth_ != nullptr ? truth_->true_angles() : meas_.q;
+  const Vec2 r_des = end_effector(model_, s.q);
+  row.e_ee = (end_effector(model_, meas_.q) - r_des).norm();
+  row.e_ee_true = truth_ != nullptr ? (end_effector(model_, row.q_true) - r_des).norm() : row.e_ee;
+  row.iterations = tick.iterations;
+  row.solve_time = t_stepped - t_read;
+  row.status = status;
+  row.constrained = tick.constrained;
+  row.qp_status = tick.qp_status;
+  row.phase = seg.phase;
+  row.k = run_k_;
+  row.lateness = lateness;
+  row.t_estimate = tick.t_estimate;
+  row.t_build = tick.t_build;
+  row.t_solve = tick.t_solve;
+  timing_.last_step_time = row.solve_time;
+  timing_.max_step_time = std::max(timing_.max_step_time, row.solve_time);
+
+  LoopStatus result = LoopStatus::Running;
+  const char* reason = nullptr;
+  bool fault = false;
+  if (status == StepStatus::Error) {
+    reason = "controller error (non-finite state or input)";
+    fault = true;
+  } else if (robot_.apply_currents(tick.u) != RobotStatus::Ok) {
+    reason = "robot fault while applying currents";
+    fault = true;
+  } else {
+    u_ = tick.u;
+  }
+  const double t_done = clock_.now();
+  row.t_io = (t_read - t_woke) + (t_done - t_stepped);
+  // Missed: the sample's work ended after the next tick was due.
+  if (lateness + (t_done - t_woke) > clock_.period()) ++timing_.missed_deadlines;
+  if (!sink_.on_sample(row)) ++timing_.dropped_samples;
+  ++run_k_;
+  if (fault) return end_program(LoopStatus::Faulted, reason, true);
+
+  ++segment_k_;
+  if (segment_k_ >= samples.size()) {
+    ++segment_;
+    segment_k_ = 0;
+    segment_started_ = false;
+    if (segment_ >= program_->segments.size()) {
+      result = end_program(LoopStatus::Completed, "", false);
+    } else {
+      phase_ = program_->segments[segment_].phase;
+    }
+  }
+  return result;
+}
+
+LoopStatus LoopRunner::run(RunProgram& program, const std::stop_token& stop) {
+  begin(program);
+  LoopStatus status = LoopStatus::Running;
+  while (status == LoopStatus::Running && program_ != nullptr) status = tick(nullptr, stop);
+  return status;
+}
+
+}  // namespace armop::control
