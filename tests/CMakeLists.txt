@@ -57,3 +57,11 @@ set_tests_properties(web_e2e PROPERTIES
   TIMEOUT 300
   RUN_SERIAL TRUE)
 # --- end web_e2e ---
+
+# --- mcap_read_back (run log MCAP read by @mcap/core against the CSV; owner: mcap) ---
+# armop plan + armop simulate --mcap, then node --test with Foxglove's reader from web/node_modules.
+# Fails, never skips, when node or web/node_modules are missing: install.sh installs both.
+add_test(NAME mcap_read_back
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/web/mcap_read_back.sh $<TARGET_FILE:armop> ${PROJECT_SOURCE_DIR})
+set_tests_properties(mcap_read_back PROPERTIES TIMEOUT 300)
+# --- end mcap_read_back ---

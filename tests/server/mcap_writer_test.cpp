@@ -10,6 +10,8 @@
 #include <cstdint>
 #include <map>
 #include <nlohmann/json.hpp>
+#include <set>
+#include <sstream>
 #include <stdexcept>
 #include <string>
 #include <string_view>
@@ -580,6 +582,16 @@ TEST(McapRunLog, ChannelsCarryEveryRowWithFullPrecision) {
       }
     }
   }
+  // Together the channels carry exactly the CSV's columns, under the CSV's names.
+  std::set<std::string> fields, columns;
+  for (const auto& [id, schema] : p.schemas) {
+    const nlohmann::json parsed = nlohmann::json::parse(schema.second);
+    for (const auto& item : parsed.at("properties").items()) fields.insert(item.key());
+  }
+  std::stringstream header(control::run_log_csv_header());
+  for (std::string c; std::getline(header, c, ',');) columns.insert(c);
+  EXPECT_EQ(fields, columns);
+
   for (std::size_t i = 0; i < rows.size(); ++i) {
     const control::RunLogRow& r = rows[i];
     const auto& jo = by_topic["/armop/joints"][i];
@@ -613,11 +625,11 @@ TEST(McapRunLog, ChannelsCarryEveryRowWithFullPrecision) {
     EXPECT_EQ(co.at("status").get<std::string>(), i == 5 ? "fallback" : "ok");
     EXPECT_EQ(co.at("constrained").get<bool>(), r.constrained);
     EXPECT_EQ(co.at("qp_status").get<int>(), r.qp_status);
-    EXPECT_EQ(co.at("lateness").get<double>(), r.lateness);
-    EXPECT_EQ(co.at("t_estimate").get<double>(), r.t_estimate);
-    EXPECT_EQ(co.at("t_build").get<double>(), r.t_build);
-    EXPECT_EQ(co.at("t_solve").get<double>(), r.t_solve);
-    EXPECT_EQ(co.at("t_io").get<double>(), r.t_io);
+    EXPECT_EQ(co.at("lateness_us").get<double>(), r.lateness * 1e6);
+    EXPECT_EQ(co.at("estimate_us").get<double>(), r.t_estimate * 1e6);
+    EXPECT_EQ(co.at("build_us").get<double>(), r.t_build * 1e6);
+    EXPECT_EQ(co.at("solve_us").get<double>(), r.t_solve * 1e6);
+    EXPECT_EQ(co.at("io_us").get<double>(), r.t_io * 1e6);
   }
 }
 

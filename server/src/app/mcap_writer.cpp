@@ -403,16 +403,10 @@ constexpr Field kT{"t", "number", "time along the phase's trajectory [s]; approa
 constexpr Field kK{"k", "integer", "sample index within the run, approach first"};
 constexpr Field kPhase{"phase", "string", "approach or trajectory"};
 
-// The operator's words for a phase (server/API.md). Kept here rather than calling
-// control::to_string(RunPhase), which is declared but not yet defined in the control library.
-const char* phase_name(control::RunPhase p) {
-  return p == control::RunPhase::Approach ? "approach" : "trajectory";
-}
-
 void put_common(Json& j, const control::RunLogRow& r) {
   j["t"] = r.t;
   j["k"] = r.k;
-  j["phase"] = phase_name(r.phase);
+  j["phase"] = control::to_string(r.phase);
 }
 
 }  // namespace
@@ -463,11 +457,11 @@ std::string run_log_mcap(std::span<const control::RunLogRow> rows, const McapRun
                    {"status", "string", "controller step status"},
                    {"constrained", "boolean", "an input or state bound was active"},
                    {"qp_status", "integer", "QP solver status code"},
-                   {"lateness", "number", "wake-up later than the sample's deadline [s]"},
-                   {"t_estimate", "number", "state estimation time [s]"},
-                   {"t_build", "number", "QP build (condensing) time [s]"},
-                   {"t_solve", "number", "QP solve time [s]"},
-                   {"t_io", "number", "backend read + apply time [s]"}}));
+                   {"lateness_us", "number", "wake-up later than the sample's deadline [us]"},
+                   {"estimate_us", "number", "state estimation time [us]"},
+                   {"build_us", "number", "QP build (condensing) time [us]"},
+                   {"solve_us", "number", "QP solve time [us]"},
+                   {"io_us", "number", "backend read + apply time [us]"}}));
 
   std::map<std::string, std::string> meta = info.metadata;
   meta["run_id"] = info.run_id;
@@ -516,15 +510,16 @@ std::string run_log_mcap(std::span<const control::RunLogRow> rows, const McapRun
     Json s;
     put_common(s, r);
     s["iterations"] = r.iterations;
-    s["solve_time_us"] = r.solve_time * 1e6;  // the CSV's unit for this column
+    // Times in microseconds, named and scaled as the CSV's columns are.
+    s["solve_time_us"] = r.solve_time * 1e6;
     s["status"] = control::to_string(r.status);
     s["constrained"] = r.constrained;
     s["qp_status"] = r.qp_status;
-    s["lateness"] = r.lateness;
-    s["t_estimate"] = r.t_estimate;
-    s["t_build"] = r.t_build;
-    s["t_solve"] = r.t_solve;
-    s["t_io"] = r.t_io;
+    s["lateness_us"] = r.lateness * 1e6;
+    s["estimate_us"] = r.t_estimate * 1e6;
+    s["build_us"] = r.t_build * 1e6;
+    s["solve_us"] = r.t_solve * 1e6;
+    s["io_us"] = r.t_io * 1e6;
     w.write(controller, time, s.dump());
   }
   return w.finish();

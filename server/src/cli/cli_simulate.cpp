@@ -1,10 +1,12 @@
 // armop simulate: the closed loop against the simulated plant (with the scene's mismatch); writes
 // the run log CSV and prints error, input and solver-time figures. Exit 0 ok, 1 failure, 2 usage.
+#include <chrono>
 #include <cstdio>
 #include <memory>
 
 #include "armop/model/trajectory.hpp"
 #include "armop/server/files.hpp"
+#include "armop/server/mcap_writer.hpp"
 #include "armop/server/simulation.hpp"
 #include "cli_commands.hpp"
 
@@ -17,7 +19,21 @@ struct SimulateArgs {
   double dt = 0.0;
   int horizon = 0;
   bool paper = false, ideal = false;
+  std::string mcap;  ///< optional MCAP copy of the run log
 };
+
+// The run as MCAP metadata: what ran on what, timed from now (a simulation has no wall clock).
+McapRunInfo mcap_run_info(const SimulateArgs& a, const SimulationResult& result) {
+  McapRunInfo info;
+  info.start_time_ns =
+      static_cast<std::uint64_t>(std::chrono::duration_cast<std::chrono::nanoseconds>(
+                                     std::chrono::system_clock::now().time_since_epoch())
+                                     .count());
+  info.run_id = "simulate-" + std::to_string(info.start_time_ns);
+  info.dt = result.dt;
+  info.metadata = {{"controller", result.controller}, {"scene", a.scene}, {"trajectory", a.traj}};
+  return info;
+}
 
 int run_simulate(const SimulateArgs& a) {
   SimulateRequest req;
@@ -43,7 +59,11 @@ int run_simulate(const SimulateArgs& a) {
     const Trajectory traj = load_trajectory_csv(a.traj);
     const SimulationResult result = simulate(scene, traj, req);
     write_file_atomically(a.out, control::to_run_log_csv(result.log));
+    if (!a.mcap.empty()) {
+      write_file_atomically(a.mcap, run_log_mcap(result.log, mcap_run_info(a, result)));
+    }
     std::printf("%s\nWrote %s.\n", simulation_summary(result).c_str(), a.out.c_str());
+    if (!a.mcap.empty()) std::printf("Wrote %s.\n", a.mcap.c_str());
     return result.summary.completed ? 0 : 1;
   });
 }
@@ -71,6 +91,7 @@ void register_simulate(CLI::App& app, CommandList& commands) {
   sub->add_flag("--paper", a->paper, "MPC with the paper's settings (Q, R, N, no estimator)");
   sub->add_flag("--ideal-plant", a->ideal, "Plant without mismatch (no payload, exact friction)");
   sub->add_option("--out", a->out, "Output run log CSV")->required();
+  sub->add_option("--mcap", a->mcap, "Also write the run log as MCAP (JSON channels) to this file");
   commands.add(sub, [a] { return run_simulate(*a); });
 }
 

@@ -55,8 +55,11 @@ struct McapRunInfo {
 
 /// A run log as MCAP, one JSON channel per signal group: /armop/joints (q, qd, q_des, qd_des,
 /// q_true), /armop/currents (u, u_ff), /armop/tracking (e_ee, e_ee_true), /armop/controller
-/// (iterations, solve time, status, constrained, qp status, phase, timing). Field values are the
-/// RunLogRow's in SI units, as the CSV has them.
+/// (iterations, solve time, status, constrained, qp status, phase, timing). Fields are named
+/// after the run-log CSV's columns and hold the same quantities in the same units (SI, times of
+/// the controller in us as the CSV has them) at full double precision; every message also carries
+/// t, k and phase. Sample k is logged at start_time_ns + round(k dt 1e9); a metadata record
+/// "armop.run" holds info.metadata plus run_id, dt and start_time_ns.
 std::string run_log_mcap(std::span<const control::RunLogRow> rows, const McapRunInfo& info);
 
 }  // namespace armop
