@@ -3,4 +3,4 @@
 file(GLOB ARMOP_PLANNER_SOURCES CONFIGURE_DEPENDS src/*.cpp)
 add_library(armop_planner ${ARMOP_PLANNER_SOURCES})
 target_include_directories(armop_planner PUBLIC include)
-target_link_libraries(armop_planner PUBLIC armop_model PRIVATE tinyxml2::tinyxml2 yaml-cpp armop_warnings)
+target_link_libraries(armop_planner PUBLIC armop_model PRIVATE tinyxml2::tinyxml2 armop_warnings)

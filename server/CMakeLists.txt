@@ -7,7 +7,7 @@ target_include_directories(armop_app PUBLIC include)
 target_link_libraries(armop_app
   PUBLIC armop_planner armop_control armop_vision armop_model
   PRIVATE yaml-cpp nlohmann_json::nlohmann_json spdlog::spdlog PkgConfig::HTTPLIB SQLite::SQLite3
-          ${OMPL_LIBRARIES} fcl assimp::assimp armop_warnings)
+          armop_warnings)
 target_include_directories(armop_app SYSTEM PRIVATE ${OMPL_INCLUDE_DIRS})
 
 file(GLOB ARMOP_CLI_SOURCES CONFIGURE_DEPENDS src/cli/*.cpp)

@@ -29,6 +29,7 @@
 #include <stdexcept>
 #include <utility>
 
+#include "armop/model/error.hpp"
 #include "armop/planner/joint_spline.hpp"
 #include "joint_spline_internal.hpp"
 
@@ -234,23 +235,23 @@ void validate(const std::vector<Eigen::Vector2d>& waypoints, const JointLimits& 
   constexpr const char* kWhere = "plan_time_optimal_spline";
   detail::validate_waypoints(waypoints, kWhere);
   detail::validate_limits(limits, kWhere);
+  // The timing options come from the operator; the waypoints and limits above do not.
   if (!std::isfinite(options.time_scale) || options.time_scale < 1.0) {
     std::ostringstream msg;
-    msg << kWhere << ": options.time_scale must be finite and >= 1 (1 = time-optimal), got "
-        << options.time_scale;
-    throw std::invalid_argument(msg.str());
+    msg << "the time scale must be finite and >= 1 (1 = time-optimal), got " << options.time_scale;
+    throw Error(ErrorKind::InvalidRequest, "time_scale", msg.str());
   }
   if (options.duration) {
     if (!std::isfinite(*options.duration) || *options.duration < 0.0) {
       std::ostringstream msg;
-      msg << kWhere << ": options.duration must be finite and >= 0 s, got " << *options.duration;
-      throw std::invalid_argument(msg.str());
+      msg << "the duration must be finite and >= 0 s, got " << *options.duration;
+      throw Error(ErrorKind::InvalidRequest, "duration", msg.str());
     }
     if (options.time_scale != 1.0) {
       std::ostringstream msg;
-      msg << kWhere << ": options.duration and options.time_scale are exclusive; expected "
-          << "time_scale 1 with a duration, got " << options.time_scale;
-      throw std::invalid_argument(msg.str());
+      msg << "a duration and a time scale are exclusive; expected time scale 1 with a duration, "
+          << "got " << options.time_scale;
+      throw Error(ErrorKind::InvalidRequest, "duration", msg.str());
     }
   }
   if (options.max_iterations < 0) {
@@ -294,9 +295,10 @@ JointSpline plan_time_optimal_spline(const std::vector<Eigen::Vector2d>& waypoin
     if (*options.duration < minimum) {
       std::ostringstream msg;
       msg << std::setprecision(std::numeric_limits<double>::max_digits10)
-          << "plan_time_optimal_spline: options.duration must be >= the minimum feasible duration "
-          << minimum << " s for these waypoints and limits, got " << *options.duration << " s";
-      throw std::invalid_argument(msg.str());
+          << "the duration must be at least the minimum feasible duration " << minimum
+          << " s of this move within the joint velocity and acceleration limits, got "
+          << *options.duration << " s";
+      throw Error(ErrorKind::Infeasible, "duration", msg.str());
     }
     scale = *options.duration / minimum;
   }

@@ -550,19 +550,48 @@ std::string list(const std::vector<const DrawnPath*>& paths) {
 
 }  // namespace
 
-SvgError::SvgError(const std::string& message, int line, std::string element_id)
-    : std::runtime_error(decorate(message, line, element_id)),
+SvgError::SvgError(const std::string& message, int line, std::string element_id, ErrorKind kind,
+                   std::string field)
+    : Error(kind, std::move(field), decorate(message, line, element_id)),
       line_(line),
       element_id_(std::move(element_id)) {}
+
+Vector2d DrawingMapping::metres_per_unit(const Vector2d& document_scale) const {
+  return scale ? Vector2d::Constant(*scale) : document_scale;
+}
+
+Eigen::Affine2d DrawingMapping::world_from_drawing(const Vector2d& document_scale) const {
+  const Vector2d s = metres_per_unit(document_scale);
+  Eigen::Affine2d world = Eigen::Affine2d::Identity();
+  world.linear() = Vector2d(s.x(), -s.y()).asDiagonal();
+  world.translation() = origin;
+  return world;
+}
+
+Vector2d DrawingMapping::to_world(const Vector2d& user, const Vector2d& document_scale) const {
+  const Vector2d s = metres_per_unit(document_scale);
+  return origin + Vector2d(s.x() * user.x(), -s.y() * user.y());
+}
+
+Vector2d DrawingMapping::to_drawing(const Vector2d& world, const Vector2d& document_scale) const {
+  const Vector2d s = metres_per_unit(document_scale);
+  return Vector2d((world.x() - origin.x()) / s.x(), -(world.y() - origin.y()) / s.y());
+}
 
 SvgDocument parse_svg(std::string_view svg, const DrawingMapping& mapping) {
   if (svg.size() > kMaxDocumentBytes) {
     throw SvgError("document of " + std::to_string(svg.size()) + " bytes exceeds the limit of " +
-                   std::to_string(kMaxDocumentBytes));
+                       std::to_string(kMaxDocumentBytes),
+                   0, {}, ErrorKind::TooLarge);
   }
-  if (!mapping.origin.allFinite()) throw SvgError("mapping origin must be finite");
+  if (!mapping.origin.allFinite()) {
+    throw SvgError("the drawing's origin must be finite", 0, {}, ErrorKind::InvalidRequest,
+                   "svg_origin");
+  }
   if (mapping.scale && !(std::isfinite(*mapping.scale) && *mapping.scale > 0.0)) {
-    throw SvgError("mapping scale must be finite and > 0, got " + std::to_string(*mapping.scale));
+    throw SvgError(
+        "the drawing's scale must be finite and > 0, got " + std::to_string(*mapping.scale), 0, {},
+        ErrorKind::InvalidRequest, "svg_scale");
   }
   if (svg.empty()) throw SvgError("empty document");
   tinyxml2::XMLDocument xml;
@@ -587,9 +616,7 @@ SvgDocument parse_svg(std::string_view svg, const DrawingMapping& mapping) {
   // user units. s comes from width/height over the viewBox (preserveAspectRatio decides uniform
   // or per-axis); the viewBox offset and alignment only move the page, not the drawing, so a
   // template whose user units are world millimetres places every stroke where it was drawn.
-  const Vector2d s = mapping.scale ? Vector2d::Constant(*mapping.scale) : page.scale;
-  doc.world_from_user.linear() = Vector2d(s.x(), -s.y()).asDiagonal();
-  doc.world_from_user.translation() = mapping.origin;
+  doc.world_from_user = mapping.world_from_drawing(page.scale);
 
   if (!displayed(*root)) return doc;
   Eigen::Affine2d ctm = Eigen::Affine2d::Identity();
@@ -615,7 +642,8 @@ const DrawnPath& select_path(const SvgDocument& document, std::string_view id_or
     if (all.size() == 1) return *all.front();
     if (all.empty()) throw SvgError("the drawing has no visible path or shape");
     throw SvgError("the drawing has " + std::to_string(all.size()) +
-                   " paths; choose one by id or inkscape:label: " + list(all));
+                       " paths; choose one by id or inkscape:label: " + list(all),
+                   0, {}, ErrorKind::InvalidInput, "path_id");
   }
   for (auto field : {&DrawnPath::id, &DrawnPath::label}) {
     std::vector<const DrawnPath*> matches;
@@ -625,11 +653,13 @@ const DrawnPath& select_path(const SvgDocument& document, std::string_view id_or
     if (matches.size() == 1) return *matches.front();
     if (matches.size() > 1) {
       throw SvgError(std::to_string(matches.size()) + " paths match '" + std::string(id_or_label) +
-                     "': " + list(matches));
+                         "': " + list(matches),
+                     0, {}, ErrorKind::InvalidInput, "path_id");
     }
   }
   throw SvgError("no visible path with id or inkscape:label '" + std::string(id_or_label) +
-                 "'; candidates: " + (all.empty() ? std::string("none") : list(all)));
+                     "'; candidates: " + (all.empty() ? std::string("none") : list(all)),
+                 0, {}, ErrorKind::NotFound, "path_id");
 }
 
 std::vector<Segment> single_subpath_segments(const DrawnPath& path) {

@@ -19,8 +19,10 @@ JointLimits limits_of(const RobotParams& p) {
 }
 
 void validate_timing(const TimingOptions& t) {
+  // Infeasible rather than InvalidRequest: front ends have always reported a period the planner
+  // cannot sample at as a failed plan, not as bad usage.
   if (!(t.dt > 0.0) || !std::isfinite(t.dt) || t.dt > 1.0) {
-    throw PlanningError("controller period must be in (0, 1] s, got " + std::to_string(t.dt));
+    throw PlanningError("controller period must be in (0, 1] s, got " + std::to_string(t.dt), "dt");
   }
 }
 
@@ -29,11 +31,7 @@ JointSpline time_spline(const RobotParams& model, const std::vector<Vec2>& waypo
   SplineTimingOptions o;
   o.time_scale = timing.time_scale;
   o.duration = timing.duration;
-  try {
-    return plan_time_optimal_spline(waypoints, limits_of(model), o);
-  } catch (const std::invalid_argument& e) {
-    throw PlanningError(e.what());
-  }
+  return plan_time_optimal_spline(waypoints, limits_of(model), o);
 }
 
 // Fills the report fields that depend only on the sampled trajectory and the spline.
@@ -54,19 +52,6 @@ TrajectoryReport report_for(const RobotParams& model, const JointSpline& spline,
     if (ratio.maxCoeff() > 1.0) ++r.samples_over_current_limit;
   }
   return r;
-}
-
-void check_joint_limits(const RobotParams& model, const Trajectory& traj) {
-  for (const TrajectorySample& s : traj.samples) {
-    if (!within_joint_limits(model, s.q)) {
-      char buf[200];
-      std::snprintf(buf, sizeof buf,
-                    "the joint spline leaves the joint limits at t = %.3f s (alpha = %.1f deg, "
-                    "beta = %.1f deg)",
-                    s.t, s.q[0] / RobotParams::kDegToRad, s.q[1] / RobotParams::kDegToRad);
-      throw PlanningError(buf);
-    }
-  }
 }
 
 // Distance from p to the polyline vertices [first, last] (segments between them).
@@ -113,7 +98,7 @@ PlannedTrajectory plan_joint_waypoints(const RobotParams& model, const std::vect
   PlannedTrajectory out;
   out.spline = time_spline(model, waypoints, timing);
   out.trajectory = sample_spline(model, out.spline, timing.dt);
-  check_joint_limits(model, out.trajectory);
+  check_trajectory_limits(model, out.trajectory);
   out.report = report_for(model, out.spline, out.trajectory, waypoints.size());
   return out;
 }
@@ -123,9 +108,9 @@ PlannedTrajectory plan_point_to_point(const RobotParams& model, const Vec2& from
   // A boundary point such as full reach is a legitimate goal of a joint-space move.
   constexpr double kBoundaryTolerance = 1e-6;
   const IkResult a = inverse_kinematics(model, from, elbow, kBoundaryTolerance);
-  if (!a.ok()) throw PlanningError("start " + a.message);
+  if (!a.ok()) throw PlanningError("start " + a.message, "from");
   const IkResult b = inverse_kinematics(model, to, elbow, kBoundaryTolerance);
-  if (!b.ok()) throw PlanningError("goal " + b.message);
+  if (!b.ok()) throw PlanningError("goal " + b.message, "to");
   return plan_joint_waypoints(model, {a.q, b.q}, timing);
 }
 
@@ -140,15 +125,17 @@ std::vector<Vec2> path_ik(const RobotParams& model, const Polyline& points,
     const IkResult ik = inverse_kinematics(model, points[j], opt.elbow);
     if (!ik.ok()) {
       throw PlanningError("path point " + std::to_string(j) + " of " +
-                          std::to_string(points.size()) + ": " + ik.message);
+                              std::to_string(points.size()) + ": " + ik.message,
+                          "svg");
     }
     Vec2 qj = ik.q;
     if (j > 0) qj[0] += kTwoPi * std::round((q[j - 1][0] - qj[0]) / kTwoPi);
     if (!within_joint_limits(model, qj)) {
       throw PlanningError("path point " + std::to_string(j) + " " + format_point_mm(points[j]) +
-                          ": following the path continuously needs alpha = " +
-                          std::to_string(qj[0] / RobotParams::kDegToRad) +
-                          " deg, outside the joint limits");
+                              ": following the path continuously needs alpha = " +
+                              std::to_string(qj[0] / RobotParams::kDegToRad) +
+                              " deg, outside the joint limits",
+                          "svg");
     }
     if (std::abs(std::sin(qj[1])) < opt.min_sin_beta) {
       char buf[200];
@@ -157,7 +144,9 @@ std::vector<Vec2> path_ik(const RobotParams& model, const Polyline& points,
                     "stretched or folded)",
                     manipulability(model, qj), qj[1] / RobotParams::kDegToRad);
       throw PlanningError("path point " + std::to_string(j) + " of " +
-                          std::to_string(points.size()) + " " + format_point_mm(points[j]) + buf);
+                              std::to_string(points.size()) + " " + format_point_mm(points[j]) +
+                              buf,
+                          "svg");
     }
     q[j] = qj;
   }
@@ -201,18 +190,37 @@ double executed_deviation(const RobotParams& model, const JointSpline& spline,
 PlannedTrajectory plan_drawn_path(const RobotParams& model, const std::vector<Segment>& drawing,
                                   const DrawnPathOptions& opt, const TimingOptions& timing) {
   validate_timing(timing);
-  if (drawing.empty()) throw PlanningError("the drawn path is empty");
+  if (drawing.empty())
+    throw PlanningError("the drawn path is empty", "svg", ErrorKind::InvalidInput);
   if (!(opt.tolerance > 0.0) || !std::isfinite(opt.tolerance)) {
-    throw PlanningError("path tolerance must be > 0 m, got " + std::to_string(opt.tolerance));
+    throw PlanningError("path tolerance must be > 0 m, got " + std::to_string(opt.tolerance),
+                        "tolerance", ErrorKind::InvalidRequest);
   }
-  if (opt.points && *opt.points < 2) throw PlanningError("--points must be at least 2");
-  const Polyline dense = flatten(drawing, opt.tolerance / 20.0);
+  if (opt.points && *opt.points < 2) {
+    throw PlanningError(
+        "the number of path points must be at least 2, got " + std::to_string(*opt.points),
+        "points", ErrorKind::InvalidRequest);
+  }
+  Polyline dense;
+  try {
+    dense = flatten(drawing, opt.tolerance / 20.0);
+  } catch (const std::invalid_argument&) {
+    // The drawing's segments are finite (the importer checks) and the chord error is positive,
+    // so what flatten refuses is the number of points this tolerance needs on a drawing this long.
+    char buf[160];
+    std::snprintf(buf, sizeof buf,
+                  "a tolerance of %.3g mm is too fine for a drawing this long; raise it",
+                  opt.tolerance * 1e3);
+    throw PlanningError(buf, "tolerance", ErrorKind::InvalidRequest);
+  }
   std::vector<double> dense_s(dense.size(), 0.0);
   for (std::size_t i = 1; i < dense.size(); ++i) {
     dense_s[i] = dense_s[i - 1] + (dense[i] - dense[i - 1]).norm();
   }
   const double length = dense_s.back();
-  if (!(length > 0.0)) throw PlanningError("the drawn path has zero length");
+  if (!(length > 0.0)) {
+    throw PlanningError("the drawn path has zero length", "svg", ErrorKind::InvalidInput);
+  }
 
   // Start with one point per 50 mm and grow geometrically: deviation of a cubic spline through
   // points on a smooth curve falls like the fourth power of the spacing.
@@ -227,7 +235,7 @@ PlannedTrajectory plan_drawn_path(const RobotParams& model, const std::vector<Se
     const double deviation = executed_deviation(model, out.spline, dense, dense_s, length, L);
     if (opt.points || deviation <= opt.tolerance) {
       out.trajectory = sample_spline(model, out.spline, timing.dt);
-      check_joint_limits(model, out.trajectory);
+      check_trajectory_limits(model, out.trajectory);
       out.report = report_for(model, out.spline, out.trajectory, L);
       out.report.max_path_deviation = deviation;
       out.report.path_length = length;
@@ -239,7 +247,7 @@ PlannedTrajectory plan_drawn_path(const RobotParams& model, const std::vector<Se
                     "cannot follow the drawing within %.2f mm with up to %zu points (deviation "
                     "%.2f mm); draw a smoother path or raise the tolerance",
                     opt.tolerance * 1e3, L, deviation * 1e3);
-      throw PlanningError(buf);
+      throw PlanningError(buf, "tolerance");
     }
     L = std::min(opt.max_points, static_cast<std::size_t>(std::ceil(static_cast<double>(L) * 1.5)));
   }

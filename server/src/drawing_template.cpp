@@ -5,7 +5,9 @@
 #include <cmath>
 #include <cstdio>
 
+#include "armop/model/error.hpp"
 #include "armop/model/kinematics.hpp"
+#include "armop/model/workspace.hpp"
 #include "armop/planner/svg.hpp"
 #include "armop/vision/plane_rectification.hpp"
 
@@ -79,13 +81,19 @@ std::string base64(std::string_view bytes) {
   return out;
 }
 
-// The inverse of the importer's mapping world = origin + s·(x, −y), for placing world things.
-struct UserMapping {
-  Vec2 origin;
-  double scale;  // metres per user unit
+// The template's width/height in mm equal its viewBox size, so its own user unit is 1 mm.
+constexpr double kTemplateUnit = 1e-3;  // [m]
 
+// The scene's drawing mapping, run backwards to place world things in the template.
+struct UserMapping {
+  planner::DrawingMapping drawing;
+  double scale;  // metres per user unit, the same on both axes
+
+  explicit UserMapping(const DrawingSettings& d)
+      : drawing{d.origin, d.scale},
+        scale(drawing.metres_per_unit(Vec2::Constant(kTemplateUnit)).x()) {}
   Vec2 user(const Vec2& world) const {
-    return Vec2((world.x() - origin.x()) / scale, -(world.y() - origin.y()) / scale);
+    return drawing.to_drawing(world, Vec2::Constant(kTemplateUnit));
   }
   double length(double metres) const { return metres / scale; }
   std::string point(const Vec2& world) const {
@@ -186,12 +194,6 @@ std::string stroke(const std::string& colour, double width_user, const std::stri
   return "fill:none;" + outline(colour, width_user) + extra;
 }
 
-// Beta range of one branch within the limits; empty (lo > hi) if the branch is cut off.
-std::pair<double, double> branch_beta(const RobotParams& p, Elbow elbow) {
-  return elbow == Elbow::Up ? std::pair{p.q_min[1], std::min(p.q_max[1], 0.0)}
-                            : std::pair{std::max(p.q_min[1], 0.0), p.q_max[1]};
-}
-
 const char* other(Elbow e) { return e == Elbow::Up ? "down" : "up"; }
 
 void snapshot_layer(SvgWriter& w, const Scene& scene, const TemplateRequest& request,
@@ -201,7 +203,7 @@ void snapshot_layer(SvgWriter& w, const Scene& scene, const TemplateRequest& req
   try {
     camera = vision::decode_image(*request.snapshot);
   } catch (const vision::ImageError& e) {
-    throw vision::ImageError(request.snapshot_name + ": " + e.what());
+    throw Error(ErrorKind::InvalidInput, "snapshot", request.snapshot_name + ": " + e.what());
   }
   const vision::RgbaImage plane = vision::rectify_to_plane(camera, *scene.camera->plane_homography,
                                                            rect, request.snapshot_resolution);
@@ -249,18 +251,17 @@ void grid_layer(SvgWriter& w, const Eigen::AlignedBox2d& rect, double step) {
 void workspace_layer(SvgWriter& w, const Scene& scene) {
   const RobotParams& p = scene.robot;
   const UserMapping& m = w.mapping();
-  const Vec2 shoulder(0.0, p.l0);
-  const double outer = p.reach(), inner = std::abs(p.l1 - p.l2);
+  const ReachAnnulus reach = reach_annulus(p);
+  const Vec2 shoulder = reach.centre;
+  const double outer = reach.outer, inner = reach.inner;
   w.open_template_layer("layer_workspace", "Workspace");
   w.path(w.circle_data(shoulder, outer) + " " + w.circle_data(shoulder, inner),
          "fill:#4a90d9;fill-opacity:0.08;fill-rule:evenodd;" + outline("#4a90d9", m.length(kLine)),
          "workspace", "reach annulus");
   // Drawn paths closer than this to full stretch or fold are rejected by the planner.
-  const double s = scene.planning.min_sin_beta;
-  if (s > 0.0) {
-    const double beta = std::asin(s);
-    for (double b : {beta, RobotParams::kPi - beta}) {
-      const double r = std::sqrt(p.l1 * p.l1 + p.l2 * p.l2 + 2.0 * p.l1 * p.l2 * std::cos(b));
+  if (scene.planning.min_sin_beta > 0.0) {
+    const ReachAnnulus margin = nonsingular_annulus(p, scene.planning.min_sin_beta);
+    for (double r : {margin.outer, margin.inner}) {
       w.circle(shoulder, r,
                stroke("#e08a00", m.length(kThinLine),
                       ";stroke-dasharray:" + num(m.length(0.006)) + "," + num(m.length(0.004))),
@@ -303,18 +304,6 @@ void obstacles_layer(SvgWriter& w, const std::vector<PlanePolygon>& obstacles) {
   w.close_layer();
 }
 
-// A pose on the scene's branch, within the limits, with the tool out to the side: how the arm
-// sits relative to the drawing, not a command.
-std::optional<Vec2> rest_pose(const RobotParams& p) {
-  const auto [b0, b1] = branch_beta(p, p.elbow);
-  if (b0 > b1) return std::nullopt;
-  const double c = std::cos(RobotParams::kPi / 6.0), s = std::sin(RobotParams::kPi / 6.0);
-  const IkResult ik =
-      inverse_kinematics(p, Vec2(0.0, p.l0) + 0.6 * p.reach() * Vec2(c, s), p.elbow);
-  if (ik.ok()) return ik.q;
-  return Vec2(0.5 * (p.q_min[0] + p.q_max[0]), 0.5 * (b0 + b1));
-}
-
 void arm_layer(SvgWriter& w, const RobotParams& p) {
   const UserMapping& m = w.mapping();
   w.open_template_layer("layer_arm", "Arm");
@@ -334,7 +323,7 @@ void arm_layer(SvgWriter& w, const RobotParams& p) {
   w.line({-0.02, 0.0}, {0.02, 0.0}, stroke("#000000", m.length(kLine)));
   w.line({0.0, -0.02}, {0.0, 0.02}, stroke("#000000", m.length(kLine)));
   w.text({0.5 * base_width + 0.005, -base_height}, "base (0, 0)", kFontSize);
-  const Vec2 shoulder(0.0, p.l0);
+  const Vec2 shoulder = shoulder_position(p);
   w.circle(shoulder, 0.015, "fill:#505050;" + outline("#000000", m.length(kLine)), "shoulder");
   w.text(shoulder + Vec2(0.025, -0.3 * kFontSize), "shoulder (0, " + num(p.l0 * 1e3) + ") mm",
          kFontSize);
@@ -354,8 +343,9 @@ void notes_layer(SvgWriter& w, const Scene& scene, const TemplateRequest& reques
         "1 user unit = 1 mm: a stroke at (x, y) is followed at world (x mm, -y mm); "
         "the grid is labelled in world mm, y up.");
   } else {
-    lines.push_back("A stroke at user (x, y) is followed at world (" + num(m.origin.x()) + " + " +
-                    num(m.scale) + " x, " + num(m.origin.y()) + " - " + num(m.scale) +
+    lines.push_back("A stroke at user (x, y) is followed at world (" + num(m.drawing.origin.x()) +
+                    " + " + num(m.scale) + " x, " + num(m.drawing.origin.y()) + " - " +
+                    num(m.scale) +
                     " y) m (the scene's drawing mapping); the grid is labelled in world mm.");
   }
   lines.push_back(
@@ -374,18 +364,28 @@ void notes_layer(SvgWriter& w, const Scene& scene, const TemplateRequest& reques
   w.close_layer();
 }
 
+void check_grid_step(double grid_step) {
+  if (!(std::isfinite(grid_step) && grid_step > 0.0)) {
+    throw Error(ErrorKind::InvalidRequest, "grid_step",
+                "grid step must be > 0 m, got " + std::to_string(grid_step));
+  }
+}
+
 void check_request(const TemplateRequest& r) {
-  if (!(std::isfinite(r.grid_step) && r.grid_step > 0.0)) {
-    throw std::invalid_argument("grid step must be > 0 m, got " + std::to_string(r.grid_step));
+  check_grid_step(r.grid_step);
+  if (r.snapshot && !(std::isfinite(r.snapshot_resolution) && r.snapshot_resolution > 0.0)) {
+    throw Error(ErrorKind::InvalidRequest, "snapshot_resolution",
+                "snapshot resolution must be > 0 pixels per metre, got " +
+                    std::to_string(r.snapshot_resolution));
   }
   for (std::size_t i = 0; i < r.obstacles.size(); ++i) {
     const PlanePolygon& poly = r.obstacles[i];
     const bool finite =
         std::all_of(poly.begin(), poly.end(), [](const Vec2& v) { return v.allFinite(); });
     if (poly.size() < 3 || !finite) {
-      throw std::invalid_argument("obstacle " + std::to_string(i + 1) +
-                                  ": expected at least 3 finite vertices, got " +
-                                  std::to_string(poly.size()));
+      throw Error(ErrorKind::InvalidRequest, "obstacles",
+                  "obstacle " + std::to_string(i + 1) +
+                      ": expected at least 3 finite vertices, got " + std::to_string(poly.size()));
     }
   }
 }
@@ -402,42 +402,17 @@ void check_snapshot_support(const Scene& scene) {
 }
 
 Eigen::AlignedBox2d template_world_rect(const Scene& scene, double grid_step) {
-  if (!(std::isfinite(grid_step) && grid_step > 0.0)) {
-    throw std::invalid_argument("grid step must be > 0 m, got " + std::to_string(grid_step));
-  }
-  const RobotParams& p = scene.robot;
-  const Vec2 shoulder(0.0, p.l0);
-  Eigen::AlignedBox2d box(Vec2::Zero());
-  box.extend(shoulder - Vec2::Constant(p.reach()));
-  box.extend(shoulder + Vec2::Constant(p.reach()));
+  check_grid_step(grid_step);
+  const Eigen::AlignedBox2d box = workspace_bounds(scene.robot);
   const Vec2 lo = ((box.min().array() / grid_step).floor() - 1.0) * grid_step;
   const Vec2 hi = ((box.max().array() / grid_step).ceil() + 1.0) * grid_step;
   return Eigen::AlignedBox2d(lo, hi);
 }
 
-std::vector<Vec2> joint_limit_boundary(const RobotParams& robot, Elbow elbow, double step) {
-  if (!(std::isfinite(step) && step > 0.0)) {
-    throw std::invalid_argument("boundary step must be > 0 rad, got " + std::to_string(step));
-  }
-  const auto [b0, b1] = branch_beta(robot, elbow);
-  if (b0 > b1) return {};
-  const double a0 = robot.q_min[0], a1 = robot.q_max[0];
-  const std::array<Vec2, 4> corners{Vec2(a0, b0), Vec2(a1, b0), Vec2(a1, b1), Vec2(a0, b1)};
-  std::vector<Vec2> points;
-  for (std::size_t k = 0; k < corners.size(); ++k) {
-    const Vec2 from = corners[k], to = corners[(k + 1) % corners.size()];
-    const double n = std::max(1.0, std::ceil((to - from).cwiseAbs().maxCoeff() / step));
-    // Each edge stops before its end corner: the next edge starts there.
-    for (double i = 0; i < n; ++i)
-      points.push_back(end_effector(robot, from + (to - from) * (i / n)));
-  }
-  return points;
-}
-
 std::string drawing_template_svg(const Scene& scene, const TemplateRequest& request) {
   check_request(request);
   const bool default_mapping = scene.drawing.origin.isZero() && !scene.drawing.scale;
-  const UserMapping m{scene.drawing.origin, scene.drawing.scale.value_or(1e-3)};
+  const UserMapping m(scene.drawing);
   const Eigen::AlignedBox2d rect = template_world_rect(scene, request.grid_step);
   const Vec2 top_left = m.user(Vec2(rect.min().x(), rect.max().y()));
   const Vec2 size = rect.sizes() / m.scale;

@@ -3,21 +3,30 @@
 #include <cstdio>
 #include <stdexcept>
 
+#include "armop/model/error.hpp"
 #include "armop/planner/svg.hpp"
 
 namespace armop {
 
 void validate_plan_request(const PlanRequest& req) {
+  const auto bad = [](const char* field, const std::string& message) {
+    throw Error(ErrorKind::InvalidRequest, field, message);
+  };
   const bool drawn = req.svg.has_value();
   const bool p2p = req.from.has_value() || req.to.has_value();
-  if (drawn == p2p) throw std::invalid_argument("give either --svg or --from and --to");
-  if (p2p && !(req.from && req.to)) throw std::invalid_argument("--from needs --to and vice versa");
-  if (p2p && (req.points || !req.path_id.empty() || req.svg_origin || req.svg_scale)) {
-    throw std::invalid_argument(
-        "--points, --path-id, --svg-origin and --svg-scale apply to --svg only");
+  if (drawn && p2p) bad("svg", "give either a drawing or a start and a goal, not both");
+  if (!drawn && !p2p) bad("svg", "give either a drawing or a start and a goal");
+  if (p2p) {
+    if (!req.from) bad("from", "a point-to-point move needs a start as well as a goal");
+    if (!req.to) bad("to", "a point-to-point move needs a goal as well as a start");
+    constexpr const char* kDrawnOnly = "applies to drawn paths only, not to a point-to-point move";
+    if (req.points) bad("points", kDrawnOnly);
+    if (!req.path_id.empty()) bad("path_id", kDrawnOnly);
+    if (req.svg_origin) bad("svg_origin", kDrawnOnly);
+    if (req.svg_scale) bad("svg_scale", kDrawnOnly);
   }
   if (req.duration && req.time_scale != 1.0) {
-    throw std::invalid_argument("--duration and --time-scale exclude each other");
+    bad("duration", "a duration and a time scale exclude each other; give one");
   }
 }
 
@@ -34,8 +43,13 @@ planner::PlannedTrajectory plan(const Scene& scene, const PlanRequest& req) {
   planner::DrawingMapping mapping;
   mapping.origin = req.svg_origin.value_or(scene.drawing.origin);
   mapping.scale = req.svg_scale ? req.svg_scale : scene.drawing.scale;
-  const std::vector<planner::Segment> segments =
-      planner::import_svg_path(*req.svg, req.path_id, mapping);
+  std::vector<planner::Segment> segments;
+  try {
+    segments = planner::import_svg_path(*req.svg, req.path_id, mapping);
+  } catch (const planner::SvgError& e) {
+    if (req.svg_name.empty()) throw;
+    throw Error(e.kind(), e.field(), req.svg_name + ": " + e.what());
+  }
   planner::DrawnPathOptions path;
   path.elbow = elbow;
   path.tolerance = req.tolerance.value_or(scene.planning.tolerance);

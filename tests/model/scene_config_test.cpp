@@ -77,8 +77,17 @@ TEST(SceneConfig, SyntaxErrorNamesTheLine) {
   } catch (const ConfigError& e) {
     EXPECT_NE(std::string(e.what()).find("bad.yaml:"), std::string::npos) << e.what();
     EXPECT_NE(std::string(e.what()).find("syntax"), std::string::npos) << e.what();
+    EXPECT_EQ(e.kind(), ErrorKind::InvalidInput);
   }
   EXPECT_THROW(ConfigNode::load_file("/nonexistent/scene.yaml"), ConfigError);
+  // A file that cannot be read is an I/O failure, not a malformed document.
+  try {
+    (void)ConfigNode::load_file_extending("/nonexistent/scene.yaml");
+    FAIL() << "expected a ConfigError";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.kind(), ErrorKind::Io);
+    EXPECT_TRUE(e.field().empty());
+  }
 }
 
 }  // namespace

@@ -54,6 +54,20 @@ TEST(TrajectoryCsv, MalformedFilesAreRejectedWithTheLine) {
     return std::string();
   };
   EXPECT_NE(error("").find("t.csv:1: empty"), std::string::npos);
+  try {
+    parse_trajectory_csv("t,q1\n0,1\n", "t.csv");
+    ADD_FAILURE() << "expected a TrajectoryFormatError";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.kind(), ErrorKind::InvalidInput);
+    EXPECT_EQ(e.field(), "trajectory");
+  }
+  try {
+    (void)load_trajectory_csv("/nonexistent/t.csv");
+    ADD_FAILURE() << "expected a TrajectoryFormatError";
+  } catch (const TrajectoryFormatError& e) {
+    EXPECT_EQ(e.kind(), ErrorKind::Io);
+    EXPECT_NE(std::string(e.what()).find("/nonexistent/t.csv"), std::string::npos);
+  }
   EXPECT_NE(error("t,q1\n0,1\n").find("missing column 'q2'"), std::string::npos);
   const std::string h = std::string(trajectory_csv_header()) + "\n";
   EXPECT_NE(

@@ -9,6 +9,8 @@
 #include <string>
 #include <vector>
 
+#include "armop/model/error.hpp"
+
 namespace armop::planner {
 namespace {
 
@@ -72,14 +74,30 @@ void expect_rest_at_ends(const JointSpline& spline, double tol) {
   }
 }
 
+// The message of what `f` throws: std::invalid_argument for bad waypoints or limits (a caller's
+// bug), armop::Error for the operator's timing options.
 template <typename F>
 std::string error_of(F&& f) {
   try {
     f();
   } catch (const std::invalid_argument& e) {
     return e.what();
+  } catch (const Error& e) {
+    return e.what();
   }
-  return "<no std::invalid_argument thrown>";
+  return "<nothing thrown>";
+}
+
+// The armop::Error that `f` throws.
+template <typename F>
+Error typed_error_of(F&& f) {
+  try {
+    f();
+  } catch (const Error& e) {
+    return e;
+  }
+  ADD_FAILURE() << "expected an armop::Error";
+  return Error(ErrorKind::InvalidInput, "", "");
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -305,6 +323,9 @@ TEST(JointSplineTiming, ExplicitDurationIsMetOrRejectedWithTheMinimum) {
   opt.duration = 0.9 * minimum;
   const std::string msg = error_of([&] { plan_time_optimal_spline(w, lim, opt); });
   EXPECT_NE(msg.find("minimum feasible duration"), std::string::npos) << msg;
+  const Error short_duration = typed_error_of([&] { plan_time_optimal_spline(w, lim, opt); });
+  EXPECT_EQ(short_duration.kind(), ErrorKind::Infeasible);
+  EXPECT_EQ(short_duration.field(), "duration");
   EXPECT_NE(msg.find(std::to_string(minimum).substr(0, 5)), std::string::npos) << msg;
 }
 
@@ -344,6 +365,17 @@ TEST(JointSplineTiming, RejectsBadInputWithExpectedAndActual) {
   SplineTimingOptions negative;
   negative.duration = -1.0;
   EXPECT_TRUE(has(error_of([&] { plan_time_optimal_spline(ok, lim, negative); }), "got -1"));
+  // The timing options are the operator's: typed, with the field, in words without option paths.
+  const std::pair<SplineTimingOptions, const char*> operator_errors[] = {
+      {SplineTimingOptions{0.5, std::nullopt}, "time_scale"},
+      {both, "duration"},
+      {negative, "duration"}};
+  for (const auto& [options, field] : operator_errors) {
+    const Error e = typed_error_of([&] { plan_time_optimal_spline(ok, lim, options); });
+    EXPECT_EQ(e.kind(), ErrorKind::InvalidRequest) << e.what();
+    EXPECT_EQ(e.field(), field) << e.what();
+    EXPECT_FALSE(has(e.what(), "options.")) << e.what();
+  }
 }
 
 TEST(JointSplineTiming, DuplicateWaypointsCostNoTimeAndShareATime) {

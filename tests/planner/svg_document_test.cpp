@@ -211,7 +211,35 @@ TEST(SvgDocument, MappingOverrides) {
   }
   DrawingMapping nan_origin;
   nan_origin.origin.x() = std::numeric_limits<double>::quiet_NaN();
-  EXPECT_THROW((void)parse_svg(svg(page, ""), nan_origin), SvgError);
+  const SvgError origin = error_of([&] { (void)parse_svg(svg(page, ""), nan_origin); });
+  EXPECT_EQ(origin.kind(), ErrorKind::InvalidRequest);
+  EXPECT_EQ(origin.field(), "svg_origin");
+  DrawingMapping zero;
+  zero.scale = 0.0;
+  EXPECT_EQ(error_of([&] { (void)parse_svg(svg(page, ""), zero); }).field(), "svg_scale");
+}
+
+// Independent check: to_world is the importer's own mapping (world_from_user), written out by the
+// README's formula, and to_drawing undoes it.
+TEST(SvgDocument, DrawingMappingGoesBothWays) {
+  const Vector2d mm = Vector2d::Constant(1e-3);
+  DrawingMapping m;
+  m.origin = {0.1, -0.2};
+  expect_point(m.to_world({150, -350}, mm), {0.1 + 0.150, -0.2 + 0.350});
+  m.scale = 0.002;
+  expect_point(m.to_world({150, -350}, mm), {0.1 + 0.300, -0.2 + 0.700});
+  EXPECT_EQ(m.metres_per_unit(mm), Vector2d::Constant(0.002));
+  const std::string page = "width='200mm' height='100mm' viewBox='0 0 100 100'";
+  for (const std::optional<double> scale : {std::optional<double>{}, std::optional(0.002)}) {
+    DrawingMapping d{{0.3, 0.4}, scale};
+    const Vector2d page_scale(0.002, 0.001);  // per axis, preserveAspectRatio="none" style
+    const SvgDocument doc =
+        parse_svg(svg(page + " preserveAspectRatio='none'", "<path d='M 1 1 h 1'/>"), d);
+    for (const Vector2d& user : {Vector2d(0, 0), Vector2d(10, -20), Vector2d(-3.5, 7.25)}) {
+      expect_point(d.to_world(user, page_scale), doc.world_from_user * user);
+      EXPECT_LT((d.to_drawing(d.to_world(user, page_scale), page_scale) - user).norm(), 1e-12);
+    }
+  }
 }
 
 TEST(SvgDocument, BadRootAttributesThrow) {
@@ -285,8 +313,15 @@ TEST(SvgDocument, SelectionErrorsListCandidates) {
     EXPECT_TRUE(contains(ambiguous, text)) << ambiguous.what();
   }
   EXPECT_EQ(import_svg_path(two, "three").size(), 1u);
+  EXPECT_EQ(ambiguous.kind(), ErrorKind::InvalidInput);
+  EXPECT_EQ(ambiguous.field(), "path_id");
   const SvgError unknown = error_of([&] { (void)import_svg_path(two, "four"); });
   EXPECT_TRUE(contains(unknown, "'four'") && contains(unknown, "'two'")) << unknown.what();
+  EXPECT_EQ(unknown.kind(), ErrorKind::NotFound);
+  EXPECT_EQ(unknown.field(), "path_id");
+  const SvgError malformed = error_of([&] { (void)import_svg_path("<svg"); });
+  EXPECT_EQ(malformed.kind(), ErrorKind::InvalidInput);
+  EXPECT_EQ(malformed.field(), "svg");
   EXPECT_THROW((void)import_svg_path(svg("", "<text>hi</text>")), SvgError);
   // Several subpaths: a clear error naming the path.
   const SvgError strokes = error_of(

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <chrono>
+#include <functional>
 #include <random>
 
 #include "armop/model/dynamics.hpp"
@@ -95,6 +96,73 @@ TEST(TrajectoryPlanner, UnreachablePointIsReportedWithIndexAndMillimetres) {
   }
 }
 
+// Every refusal names the input at fault in the library's words and never a front end's flag.
+TEST(TrajectoryPlanner, ErrorsCarryTheirKindAndField) {
+  const RobotParams p;
+  struct Case {
+    const char* what;
+    std::function<void()> call;
+    ErrorKind kind;
+    const char* field;
+  };
+  const std::vector<Segment> line{LineSegment{Vec2(0.3, 0.3), Vec2(0.5, 0.3)}};
+  const std::vector<Segment> too_far{LineSegment{Vec2(0.3, 0.3), Vec2(0.9, 0.3)}};
+  TimingOptions slow_period;
+  slow_period.dt = 5.0;
+  TimingOptions too_short;
+  too_short.duration = 0.01;
+  DrawnPathOptions one_point;
+  one_point.points = 1;
+  DrawnPathOptions fine;
+  fine.tolerance = 1e-12;  // would flatten into more points than the planner allows
+  const std::vector<Segment> long_arc{
+      CubicSegment{Vec2(0.3, 0.3), Vec2(0.5, 0.9), Vec2(-0.5, 0.9), Vec2(-0.3, 0.3)}};
+  const Case cases[] = {
+      {"unreachable start",
+       [&] { plan_point_to_point(p, Vec2(2, 0), Vec2(0.5, 0.5), Elbow::Up, {}); },
+       ErrorKind::Infeasible, "from"},
+      {"unreachable goal",
+       [&] { plan_point_to_point(p, Vec2(0.5, 0.5), Vec2(2, 0), Elbow::Up, {}); },
+       ErrorKind::Infeasible, "to"},
+      {"period",
+       [&] { plan_point_to_point(p, Vec2(0.6, 0.2), Vec2(0.5, 0.5), Elbow::Up, slow_period); },
+       ErrorKind::Infeasible, "dt"},
+      {"duration",
+       [&] { plan_point_to_point(p, Vec2(0.6, 0.2), Vec2(0.0, 1.0), Elbow::Up, too_short); },
+       ErrorKind::Infeasible, "duration"},
+      {"drawing beyond reach", [&] { plan_drawn_path(p, too_far, DrawnPathOptions{}, {}); },
+       ErrorKind::Infeasible, "svg"},
+      {"empty drawing", [&] { plan_drawn_path(p, {}, DrawnPathOptions{}, {}); },
+       ErrorKind::InvalidInput, "svg"},
+      {"points", [&] { plan_drawn_path(p, line, one_point, {}); }, ErrorKind::InvalidRequest,
+       "points"},
+      {"tolerance", [&] { plan_drawn_path(p, long_arc, fine, {}); }, ErrorKind::InvalidRequest,
+       "tolerance"},
+  };
+  for (const Case& c : cases) {
+    try {
+      c.call();
+      ADD_FAILURE() << c.what << ": expected an armop::Error";
+    } catch (const Error& e) {
+      EXPECT_EQ(e.kind(), c.kind) << c.what << ": " << e.what();
+      EXPECT_EQ(e.field(), c.field) << c.what << ": " << e.what();
+      EXPECT_EQ(std::string(e.what()).find("--"), std::string::npos) << c.what << ": " << e.what();
+    }
+  }
+}
+
+// The planner's output passes the same limit check as a trajectory read from a file.
+TEST(TrajectoryPlanner, OutputPassesTheModelsTrajectoryLimitCheck) {
+  const RobotParams p;
+  const PlannedTrajectory planned =
+      plan_point_to_point(p, Vec2(0.6, 0.2), Vec2(0.0, 1.0636), Elbow::Up, TimingOptions{});
+  EXPECT_NO_THROW(check_trajectory_limits(p, planned.trajectory));
+  // Limits tighter than the plan: the check refuses it, naming the first row beyond them.
+  RobotParams tight = p;
+  tight.qd_max *= 0.5;
+  EXPECT_THROW(check_trajectory_limits(tight, planned.trajectory), Error);
+}
+
 TEST(TrajectoryPlanner, NearSingularPointIsRejected) {
   const RobotParams p;
   // Ends 0.2 mm inside full reach: reachable, but the arm is stretched (beta ~ 2.7 deg).
@@ -145,8 +213,9 @@ TEST(TrajectoryPlanner, RandomDrawnPathsKeepLimitsToleranceAndRest) {
     PlannedTrajectory planned;
     try {
       planned = plan_drawn_path(p, drawing, opt, TimingOptions{});
-    } catch (const PlanningError&) {
-      continue;  // a random curve may leave the workspace or pass a singularity
+    } catch (const Error&) {
+      continue;  // a random curve may leave the workspace or the joint limits, or pass a
+                 // singularity
     }
     ++planned_count;
     const LimitUsage usage = limit_usage(planned.spline, JointLimits{p.qd_max, p.qdd_max});

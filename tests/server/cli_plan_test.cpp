@@ -5,8 +5,10 @@
 #include <fstream>
 
 #include "armop/model/dynamics.hpp"
+#include "armop/model/error.hpp"
 #include "armop/model/kinematics.hpp"
 #include "armop/model/trajectory.hpp"
+#include "armop/server/planning.hpp"
 #include "cli_runner.hpp"
 
 namespace armop {
@@ -16,6 +18,8 @@ namespace fs = std::filesystem;
 using test::run_armop;
 
 const std::string kScene = "--scene " + test::source_path("scenes/powercube-2dof/scene.yaml");
+
+std::string scenario1_path() { return test::source_path("scenes/powercube-2dof/scenario1.svg"); }
 
 TEST(CliPlan, PointToPointWritesTheContractCsvAndASummary) {
   const fs::path dir = test::scratch_dir("plan_p2p");
@@ -110,8 +114,73 @@ TEST(CliPlan, BadUsageExitsWithTwo) {
   EXPECT_EQ(
       run_armop("plan " + kScene + " --from 0.6,0.2 --to 0,1 --points 7" + out, dir).exit_code, 2);
   const auto r = run_armop("plan " + kScene + " --from 0.6,0.2 --to 0,1 --points 7" + out, dir);
-  EXPECT_NE(r.err.find("--svg only"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("armop plan: --points: applies to drawn paths only"), std::string::npos)
+      << r.err;
+  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1);
+  const auto both = run_armop(
+      "plan " + kScene + " --duration 20 --time-scale 2 --from 0.6,0.2 --to 0,1" + out, dir);
+  EXPECT_EQ(both.exit_code, 2);
+  EXPECT_NE(both.err.find("--duration: "), std::string::npos) << both.err;
   EXPECT_FALSE(fs::exists(dir / "t.csv"));
+}
+
+// The library's typed errors reach the operator as the flag they concern and the exit code of
+// their kind: a request that contradicts itself is bad usage (2), a plan that cannot be made a
+// failure (1), whichever flag it concerns.
+TEST(CliPlan, LibraryErrorsNameTheFlagAndKeepTheirExitCode) {
+  const fs::path dir = test::scratch_dir("plan_fields");
+  const std::string out = " --out " + (dir / "t.csv").string();
+  struct Case {
+    std::string args;
+    int exit_code;
+    std::string prefix;
+  };
+  const Case cases[] = {
+      {"--from 0.6,0.2 --to 0,1 --duration 0.1", 1, "armop plan: --duration: "},
+      {"--from 0.6,0.2 --to 0,1 --dt 5", 1, "armop plan: --dt: "},
+      {"--from 3,0.2 --to 0,1", 1, "armop plan: --from: start "},
+      {"--from 0.6,0.2 --to 0,3", 1, "armop plan: --to: goal "},
+      {"--from 0.6,0.2 --to 0,1 --path-id p", 2, "armop plan: --path-id: "},
+      {"--svg " + scenario1_path() + " --path-id nothing", 1, "armop plan: --path-id: "},
+      {"--svg " + scenario1_path() + " --path-id scenario1 --svg-origin 5,5", 1,
+       "armop plan: --svg: "},
+  };
+  for (const Case& c : cases) {
+    const auto r = run_armop("plan " + kScene + " " + c.args + out, dir);
+    EXPECT_EQ(r.exit_code, c.exit_code) << c.args << "\n" << r.err;
+    EXPECT_EQ(r.err.rfind(c.prefix, 0), 0u) << c.args << "\n" << r.err;
+    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+    EXPECT_FALSE(fs::exists(dir / "t.csv")) << c.args;
+  }
+}
+
+// The request's own check, as a library call: kind InvalidRequest, the field in its own words.
+TEST(CliPlan, RequestErrorsCarryKindAndField) {
+  auto field_of = [](const PlanRequest& req) {
+    try {
+      validate_plan_request(req);
+    } catch (const Error& e) {
+      EXPECT_EQ(e.kind(), ErrorKind::InvalidRequest) << e.what();
+      EXPECT_EQ(std::string(e.what()).find("--"), std::string::npos) << e.what();
+      return e.field();
+    }
+    return std::string("<none>");
+  };
+  PlanRequest neither;
+  EXPECT_EQ(field_of(neither), "svg");
+  PlanRequest half;
+  half.from = Vec2(0.6, 0.2);
+  EXPECT_EQ(field_of(half), "to");
+  PlanRequest p2p = half;
+  p2p.to = Vec2(0, 1);
+  EXPECT_EQ(field_of(p2p), "<none>");
+  p2p.svg_scale = 1e-3;
+  EXPECT_EQ(field_of(p2p), "svg_scale");
+  PlanRequest drawn;
+  drawn.svg = "<svg/>";
+  drawn.duration = 10.0;
+  drawn.time_scale = 2.0;
+  EXPECT_EQ(field_of(drawn), "duration");
 }
 
 const std::string kScenario1 = test::source_path("scenes/powercube-2dof/scenario1.svg");

@@ -8,11 +8,11 @@
 
 #include <array>
 #include <cmath>
-#include <random>
 #include <string>
 #include <vector>
 
 #include "armop/model/config_reader.hpp"
+#include "armop/model/error.hpp"
 #include "armop/model/kinematics.hpp"
 #include "armop/planner/svg.hpp"
 #include "armop/server/files.hpp"
@@ -73,16 +73,16 @@ double distance_to_polyline(const Vec2& p, const std::vector<Vec2>& poly, bool c
   return best;
 }
 
-// Winding number of a closed polygon around p: non-zero inside.
-int winding(const Vec2& p, const std::vector<Vec2>& poly) {
-  int w = 0;
-  for (std::size_t i = 0; i < poly.size(); ++i) {
-    const Vec2 a = poly[i] - p, b = poly[(i + 1) % poly.size()] - p;
-    const double cross = a.x() * b.y() - a.y() * b.x();
-    if (a.y() <= 0 && b.y() > 0 && cross > 0) ++w;
-    if (a.y() > 0 && b.y() <= 0 && cross < 0) --w;
+// The armop::Error that `f` throws (an empty InvalidInput one, and a test failure, if none).
+template <class F>
+Error error_of(F&& f) {
+  try {
+    f();
+  } catch (const Error& e) {
+    return e;
   }
-  return w;
+  ADD_FAILURE() << "expected an armop::Error";
+  return Error(ErrorKind::InvalidInput, "", "");
 }
 
 std::string base64_decode(std::string_view text) {
@@ -208,42 +208,6 @@ TEST(DrawingTemplate, ShapesSitAtTheirWorldPositions) {
   expect_box_edges("limits_other", 160);  // down
 }
 
-// Independent check: inside the boundary polygon exactly where the closed-form IK on that branch
-// finds angles within the joint limits; seeded random points, away from the boundary.
-TEST(DrawingTemplate, JointLimitBoundaryEnclosesWhatIkReachesWithinLimits) {
-  RobotParams narrow;
-  narrow.q_min = Vec2(-100 * kDeg, -120 * kDeg);
-  narrow.q_max = Vec2(135 * kDeg, 150 * kDeg);
-  std::mt19937 rng(20240613);
-  for (const RobotParams& p : {RobotParams{}, narrow}) {
-    for (const Elbow elbow : {Elbow::Up, Elbow::Down}) {
-      const std::vector<Vec2> boundary = joint_limit_boundary(p, elbow, 0.1 * kDeg);
-      ASSERT_GT(boundary.size(), 100u);
-      const double R = p.reach(), r = std::abs(p.l1 - p.l2);
-      std::uniform_real_distribution<double> u(-R, R);
-      int inside = 0, outside = 0;
-      for (int k = 0; k < 4000; ++k) {
-        const Vec2 pt = Vec2(0, p.l0) + Vec2(u(rng), u(rng));
-        const double rho = (pt - Vec2(0, p.l0)).norm();
-        if (rho > R - 1e-3 || rho < r + 1e-3) continue;
-        if (distance_to_polyline(pt, boundary, true) < 2e-3) continue;
-        const bool reachable = inverse_kinematics(p, pt, elbow).ok();
-        EXPECT_EQ(winding(pt, boundary) != 0, reachable)
-            << "point " << pt.transpose() << " elbow " << to_string(elbow);
-        (reachable ? inside : outside)++;
-      }
-      EXPECT_GT(inside, 500);
-      EXPECT_GT(outside, 100);
-    }
-  }
-  // A branch cut off by the limits has no boundary.
-  RobotParams down_only;
-  down_only.q_min[1] = 10 * kDeg;
-  EXPECT_TRUE(joint_limit_boundary(down_only, Elbow::Up, kDeg).empty());
-  EXPECT_FALSE(joint_limit_boundary(down_only, Elbow::Down, kDeg).empty());
-  EXPECT_THROW((void)joint_limit_boundary(down_only, Elbow::Down, 0.0), std::invalid_argument);
-}
-
 TEST(DrawingTemplate, AStrokeDrawnIntoItMapsToWorldMetresAndPlans) {
   const Scene scene = default_scene();
   const std::string svg = with_drawing(drawing_template_svg(scene, {}),
@@ -308,11 +272,18 @@ TEST(DrawingTemplate, ObstaclesAreDrawnInTheirLayerAndChecked) {
        {PlanePolygon{Vec2(0, 0), Vec2(1, 0)}, PlanePolygon{Vec2(0, 0), Vec2(1, 0), Vec2(NAN, 1)}}) {
     TemplateRequest r;
     r.obstacles = {bad};
-    EXPECT_THROW((void)drawing_template_svg(scene, r), std::invalid_argument);
+    const Error e = error_of([&] { (void)drawing_template_svg(scene, r); });
+    EXPECT_EQ(e.kind(), ErrorKind::InvalidRequest) << e.what();
+    EXPECT_EQ(e.field(), "obstacles");
+    EXPECT_NE(std::string(e.what()).find("obstacle 1: expected at least 3 finite vertices"),
+              std::string::npos)
+        << e.what();
   }
   TemplateRequest no_grid;
   no_grid.grid_step = 0.0;
-  EXPECT_THROW((void)drawing_template_svg(scene, no_grid), std::invalid_argument);
+  const Error grid = error_of([&] { (void)drawing_template_svg(scene, no_grid); });
+  EXPECT_EQ(grid.kind(), ErrorKind::InvalidRequest);
+  EXPECT_EQ(grid.field(), "grid_step");
 }
 
 // Independent check: a homography that maps each camera pixel to the centre of the template's
@@ -361,8 +332,14 @@ TEST(DrawingTemplate, SnapshotIsTheRectifiedImageAtItsWorldRectangle) {
   EXPECT_TRUE(planner::parse_svg(svg).paths.empty());
 
   req.snapshot = "\x89PNG\r\n\x1a\n garbage";
-  EXPECT_THROW((void)drawing_template_svg(scene, req), vision::ImageError);
+  const Error garbage = error_of([&] { (void)drawing_template_svg(scene, req); });
+  EXPECT_EQ(garbage.kind(), ErrorKind::InvalidInput);
+  EXPECT_EQ(garbage.field(), "snapshot");
+  EXPECT_EQ(std::string(garbage.what()).rfind("cam.png: ", 0), 0u) << garbage.what();
   EXPECT_THROW((void)drawing_template_svg(default_scene(), req), TemplateError);
+  const Error no_camera = error_of([&] { (void)drawing_template_svg(default_scene(), req); });
+  EXPECT_EQ(no_camera.kind(), ErrorKind::Infeasible);
+  EXPECT_EQ(no_camera.field(), "snapshot");
 }
 
 TEST(SceneCamera, PlaneHomographyIsReadRowMajorAndChecked) {

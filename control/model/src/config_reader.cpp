@@ -64,7 +64,7 @@ ConfigNode ConfigNode::parse(std::string_view text, std::string source_name) {
 
 ConfigNode ConfigNode::load_file(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
-  if (!in) throw ConfigError(path + ": cannot open file");
+  if (!in) throw ConfigError(path + ": cannot open file", ErrorKind::Io);
   std::ostringstream ss;
   ss << in.rdbuf();
   return parse(ss.str(), path);
@@ -89,7 +89,7 @@ YAML::Node load_chain(const std::string& path, int depth, std::vector<std::strin
   }
   chain.push_back(path);
   std::ifstream in(path, std::ios::binary);
-  if (!in) throw ConfigError(path + ": cannot open file");
+  if (!in) throw ConfigError(path + ": cannot open file", ErrorKind::Io);
   std::ostringstream ss;
   ss << in.rdbuf();
   YAML::Node root;

@@ -129,10 +129,11 @@ Trajectory resample_to_period(const Trajectory& traj, double dt) {
   const double ratio = dt / traj.dt;
   const long n = std::lround(ratio);
   if (n < 1 || std::abs(ratio - static_cast<double>(n)) > 1e-6 * ratio) {
-    throw std::invalid_argument("controller period " + std::to_string(dt) +
-                                " s is not a whole multiple of the trajectory period " +
-                                std::to_string(traj.dt) + " s; plan with --dt " +
-                                std::to_string(dt));
+    throw Error(ErrorKind::InvalidRequest, "dt",
+                "controller period " + std::to_string(dt) +
+                    " s is not a whole multiple of the trajectory period " +
+                    std::to_string(traj.dt) + " s; plan the trajectory at a period of " +
+                    std::to_string(dt) + " s");
   }
   if (n == 1) return traj;
   Trajectory out;
@@ -149,9 +150,39 @@ Trajectory resample_to_period(const Trajectory& traj, double dt) {
   return out;
 }
 
+void check_trajectory_limits(const RobotParams& p, const Trajectory& traj) {
+  constexpr double kSlack = 1e-6;  // CSV round-off
+  constexpr const char* kJoint[] = {"1 (alpha)", "2 (beta)"};
+  for (std::size_t k = 0; k < traj.samples.size(); ++k) {
+    const TrajectorySample& s = traj.samples[k];
+    char buf[300];
+    for (int i = 0; i < 2; ++i) {
+      if (s.q[i] < p.q_min[i] - kSlack || s.q[i] > p.q_max[i] + kSlack) {
+        std::snprintf(buf, sizeof buf,
+                      "trajectory row %zu (t = %.3f s) leaves the joint position limits of the "
+                      "scene's robot: joint %s at %.2f deg, limits [%.2f, %.2f] deg",
+                      k + 2, s.t, kJoint[i], s.q[i] / RobotParams::kDegToRad,
+                      p.q_min[i] / RobotParams::kDegToRad, p.q_max[i] / RobotParams::kDegToRad);
+        throw Error(ErrorKind::Infeasible, "trajectory", buf);
+      }
+    }
+    // A row beyond both kinds of limit is reported by its position: where the arm goes is what
+    // the operator has to change first.
+    for (int i = 0; i < 2; ++i) {
+      if (std::abs(s.qd[i]) > p.qd_max[i] * (1 + kSlack)) {
+        std::snprintf(buf, sizeof buf,
+                      "trajectory row %zu (t = %.3f s) exceeds the joint velocity limits of the "
+                      "scene's robot: joint %s at %.4f rad/s, limit %.4f rad/s",
+                      k + 2, s.t, kJoint[i], s.qd[i], p.qd_max[i]);
+        throw Error(ErrorKind::Infeasible, "trajectory", buf);
+      }
+    }
+  }
+}
+
 Trajectory load_trajectory_csv(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
-  if (!in) throw TrajectoryFormatError(path + ": cannot open trajectory file");
+  if (!in) throw TrajectoryFormatError(path + ": cannot open trajectory file", ErrorKind::Io);
   std::ostringstream ss;
   ss << in.rdbuf();
   return parse_trajectory_csv(ss.str(), path);

@@ -4,6 +4,8 @@
 #include <cmath>
 #include <cstdio>
 
+#include "armop/model/error.hpp"
+
 namespace armop::cli {
 
 void register_commands(CLI::App& app, CommandList& commands) {
@@ -11,6 +13,28 @@ void register_commands(CLI::App& app, CommandList& commands) {
   register_plan(app, commands);
   register_simulate(app, commands);
   register_template(app, commands);
+  register_serve(app, commands);
+}
+
+int run_reporting_failures(const char* command, const FlagNames& flags,
+                           const std::function<int()>& work) {
+  try {
+    return work();
+  } catch (const UsageError& e) {
+    std::fprintf(stderr, "armop %s: %s\n", command, e.what());
+    return 2;
+  } catch (const Error& e) {
+    const auto flag = flags.find(e.field());
+    if (flag != flags.end()) {
+      std::fprintf(stderr, "armop %s: %s: %s\n", command, flag->second.c_str(), e.what());
+    } else {
+      std::fprintf(stderr, "armop %s: %s\n", command, e.what());
+    }
+    return e.kind() == ErrorKind::InvalidRequest ? 2 : 1;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "armop %s: %s\n", command, e.what());
+    return 1;
+  }
 }
 
 int run_reporting_failures(const char* command, const std::function<int()>& work) {
@@ -20,6 +44,9 @@ int run_reporting_failures(const char* command, const std::function<int()>& work
     throw;
   } catch (const std::invalid_argument& e) {
     throw UsageError(e.what());
+  } catch (const Error& e) {
+    if (e.kind() == ErrorKind::InvalidRequest) throw UsageError(e.what());
+    std::fprintf(stderr, "armop %s: %s\n", command, e.what());
   } catch (const std::exception& e) {
     std::fprintf(stderr, "armop %s: %s\n", command, e.what());
   }

@@ -3,6 +3,7 @@
 // run function that returns the process exit code: 0 success, 1 failure of the work, 2 bad usage.
 #include <CLI/CLI.hpp>
 #include <functional>
+#include <map>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -40,10 +41,24 @@ void register_info(CLI::App& app, CommandList& commands);
 void register_plan(CLI::App& app, CommandList& commands);
 void register_simulate(CLI::App& app, CommandList& commands);
 void register_template(CLI::App& app, CommandList& commands);
+void register_serve(CLI::App& app, CommandList& commands);
 
-/// Runs a command's work and maps what it throws to the exit-code contract: UsageError and
-/// std::invalid_argument are bad usage (rethrown as UsageError: exit 2); any other exception is a
-/// failure of the work, reported as one line "armop <command>: <what>" on stderr (exit 1).
+/// One command's translation of library field names (armop::Error::field, e.g. "duration") to
+/// its flags ("--duration"). Fields without an entry are shown without a flag.
+using FlagNames = std::map<std::string, std::string, std::less<>>;
+
+/// Runs a command's work and maps what it throws to the exit-code contract, reporting it as one
+/// line "armop <command>: [<flag>: ]<what>" on stderr, the flag being flags[error.field()]:
+///   armop::Error of kind InvalidRequest, UsageError          -> exit 2 (bad usage)
+///   armop::Error of any other kind, any other std::exception -> exit 1 (the work failed)
+/// A std::invalid_argument is no exception to that: one escaping a library is a bug, not bad usage.
+int run_reporting_failures(const char* command, const FlagNames& flags,
+                           const std::function<int()>& work);
+
+/// The mapping before typed errors, kept for `armop simulate` until it moves to the overload
+/// above: UsageError, std::invalid_argument and armop::Error of kind InvalidRequest are rethrown
+/// as UsageError (main reports "armop: <what>", exit 2); anything else is reported as
+/// "armop <command>: <what>" (exit 1). Field names are not shown.
 int run_reporting_failures(const char* command, const std::function<int()>& work);
 
 /// Parses "X,Y" (two finite numbers) or throws UsageError naming the option.

@@ -5,7 +5,6 @@
 #include <memory>
 
 #include "armop/model/config_reader.hpp"
-#include "armop/planner/svg.hpp"
 #include "armop/server/files.hpp"
 #include "armop/server/planning.hpp"
 #include "cli_commands.hpp"
@@ -18,6 +17,22 @@ struct PlanArgs {
   std::string svg, path_id, elbow, points, svg_origin, svg_scale, from, to, out, tolerance, dt;
   double duration = 0.0, time_scale = 1.0;
   bool have_duration = false;
+};
+
+// The library's field names (PlanRequest, planner) as this command's flags.
+const FlagNames kPlanFlags = {
+    {"svg", "--svg"},
+    {"path_id", "--path-id"},
+    {"elbow", "--elbow"},
+    {"points", "--points"},
+    {"svg_origin", "--svg-origin"},
+    {"svg_scale", "--svg-scale"},
+    {"tolerance", "--tolerance"},
+    {"from", "--from"},
+    {"to", "--to"},
+    {"duration", "--duration"},
+    {"time_scale", "--time-scale"},
+    {"dt", "--dt"},
 };
 
 Vec2 pair_of(const std::string& text, const char* option) {
@@ -57,19 +72,14 @@ int run_plan(const PlanArgs& a) {
   req.time_scale = a.time_scale;
   req.path_id = a.path_id;
   if (!a.svg.empty()) req.svg.emplace();  // contents are read once the usage is known to be good
-  return run_reporting_failures("plan", [&] {
+  return run_reporting_failures("plan", kPlanFlags, [&] {
     validate_plan_request(req);  // bad usage is reported before any file is read
     const Scene scene = load_scene(a.scene);
     if (!a.svg.empty()) {
       req.svg = read_file(a.svg);
       req.svg_name = a.svg;
     }
-    planner::PlannedTrajectory planned;
-    try {
-      planned = plan(scene, req);
-    } catch (const planner::SvgError& e) {
-      throw std::runtime_error(a.svg + ": " + e.what());
-    }
+    const planner::PlannedTrajectory planned = plan(scene, req);
     write_file_atomically(a.out, to_trajectory_csv(planned.trajectory, scene.robot));
     std::printf("%s\nWrote %s.\n", plan_summary(planned, req.svg.has_value()).c_str(),
                 a.out.c_str());

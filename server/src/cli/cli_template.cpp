@@ -15,8 +15,11 @@ struct TemplateArgs {
   std::string out, snapshot;
 };
 
+// The library's field names (TemplateRequest) as this command's flags.
+const FlagNames kTemplateFlags = {{"snapshot", "--snapshot"}};
+
 int run_template(const TemplateArgs& a) {
-  return run_reporting_failures("template", [&a] {
+  return run_reporting_failures("template", kTemplateFlags, [&a] {
     const Scene scene = load_scene(a.scene);
     TemplateRequest req;
     if (!a.snapshot.empty()) {

@@ -10,7 +10,8 @@
 // Allocation: every function here allocates (planning is an offline/setup step). Only
 // JointSpline::evaluate() is allocation-free and O(log pieces), so the control loop may sample a
 // finished spline.
-// Errors: std::invalid_argument with the expected and the actual value in the message.
+// Errors: std::invalid_argument with the expected and the actual value in the message, except for
+// the operator's timing options (SplineTimingOptions), which throw armop::Error.
 
 #include <Eigen/Core>
 #include <algorithm>
@@ -99,7 +100,9 @@ JointSpline build_joint_spline(const std::vector<Eigen::Vector2d>& waypoints,
 /// The minimum-time spline through `waypoints` (L >= 2, finite) that keeps |qd_i| <= qd_max_i
 /// and |qdd_i| <= qdd_max_i everywhere, then slowed down as `options` ask. Identical
 /// consecutive waypoints cost no time; if all waypoints coincide the spline stands still (with
-/// duration 0, or options.duration if given).
+/// duration 0, or options.duration if given). Throws armop::Error with field "time_scale" or
+/// "duration" for options out of range (InvalidRequest) or a duration below the minimum
+/// (Infeasible), std::invalid_argument for bad waypoints or limits.
 JointSpline plan_time_optimal_spline(const std::vector<Eigen::Vector2d>& waypoints,
                                      const JointLimits& limits,
                                      const SplineTimingOptions& options = {});

@@ -17,15 +17,20 @@
 #include <string_view>
 #include <vector>
 
+#include "armop/model/error.hpp"
 #include "armop/planner/path_geometry.hpp"
 
 namespace armop::planner {
 
-/// Any failure to import a drawing. The message names the element (id, line) where known.
-class SvgError : public std::runtime_error {
+/// Any failure to import a drawing. The message names the element (id, line) where known. Most
+/// are a malformed document (InvalidInput, field "svg"); choosing a path that is not there is
+/// NotFound on "path_id", and a bad mapping override is InvalidRequest on "svg_origin" or
+/// "svg_scale".
+class SvgError : public Error {
  public:
   /// line: 1-based line in the SVG file, 0 if unknown. element_id: empty if unknown.
-  explicit SvgError(const std::string& message, int line = 0, std::string element_id = {});
+  explicit SvgError(const std::string& message, int line = 0, std::string element_id = {},
+                    ErrorKind kind = ErrorKind::InvalidInput, std::string field = "svg");
   [[nodiscard]] int line() const noexcept { return line_; }
   [[nodiscard]] const std::string& element_id() const noexcept { return element_id_; }
 
@@ -75,12 +80,27 @@ void append_svg_arc(const Eigen::Vector2d& p0, double rx, double ry, double x_ax
 [[nodiscard]] Eigen::Affine2d parse_transform(std::string_view text);
 
 /// Where the drawing sits in the world; the scene and CLI may override the document's placement.
+/// Both directions of world = origin + s ⊙ (x, −y), where s is `scale` on both axes if set, else
+/// `document_scale`: the metres per user unit the document's own width/height and viewBox give
+/// (per axis; a document that armop writes in world millimetres has 1e-3 on both).
 struct DrawingMapping {
   Eigen::Vector2d origin =
       Eigen::Vector2d::Zero();  ///< world position of root user point (0, 0) [m]
   /// Metres per root user unit on both axes, replacing the scale the document derives from
   /// width/height and viewBox (which then only places the page corner). Must be finite and > 0.
   std::optional<double> scale;
+
+  /// s: metres per root user unit on each axis.
+  [[nodiscard]] Eigen::Vector2d metres_per_unit(const Eigen::Vector2d& document_scale) const;
+  /// Root user units to world metres, as an affine map.
+  [[nodiscard]] Eigen::Affine2d world_from_drawing(const Eigen::Vector2d& document_scale) const;
+  /// A point in root user units to world metres.
+  [[nodiscard]] Eigen::Vector2d to_world(const Eigen::Vector2d& user,
+                                         const Eigen::Vector2d& document_scale) const;
+  /// A world point [m] to root user units: the exact inverse of to_world, for placing world
+  /// things (the arm, its workspace) into a drawing.
+  [[nodiscard]] Eigen::Vector2d to_drawing(const Eigen::Vector2d& world,
+                                           const Eigen::Vector2d& document_scale) const;
 };
 
 /// A drawable element (path, rect, circle, ellipse, line, polyline, polygon) in world metres.

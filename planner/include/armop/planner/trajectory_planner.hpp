@@ -3,12 +3,15 @@
 // steps 3-7, eqs. 10-13): inverse kinematics on one elbow branch, timing-optimal joint splines,
 // sampling at the controller period, u_ff by inverse dynamics with the controller's model, and a
 // report of singularity and limit margins. Offline code: everything here allocates and throws
-// PlanningError with a sentence an operator can act on.
+// armop::Error (PlanningError, or the Error of the timing options) with a sentence an operator can
+// act on and the input at fault: "from", "to", "svg" (the drawing), "points", "tolerance", "dt",
+// "duration", "time_scale", "trajectory" (the result leaves the joint limits).
 #include <optional>
 #include <stdexcept>
 #include <string>
 #include <vector>
 
+#include "armop/model/error.hpp"
 #include "armop/model/kinematics.hpp"
 #include "armop/model/trajectory.hpp"
 #include "armop/planner/joint_spline.hpp"
@@ -16,9 +19,12 @@
 
 namespace armop::planner {
 
-class PlanningError : public std::runtime_error {
+/// A plan that cannot be made: by default Infeasible (unreachable, near-singular, over the limits).
+class PlanningError : public Error {
  public:
-  using std::runtime_error::runtime_error;
+  explicit PlanningError(const std::string& message, std::string field = {},
+                         ErrorKind kind = ErrorKind::Infeasible)
+      : Error(kind, std::move(field), message) {}
 };
 
 struct TimingOptions {

@@ -16,15 +16,19 @@
 #include <string>
 #include <vector>
 
+#include "armop/model/error.hpp"
 #include "armop/model/types.hpp"
+#include "armop/model/workspace.hpp"  // the geometry drawn here (joint_limit_boundary, ...)
 #include "armop/server/scene.hpp"
 
 namespace armop {
 
-/// A request that cannot be carried out with this scene (e.g. a snapshot without a homography).
-class TemplateError : public std::runtime_error {
+/// A request that cannot be carried out with this scene (a snapshot without a homography):
+/// Infeasible, field "snapshot".
+class TemplateError : public Error {
  public:
-  using std::runtime_error::runtime_error;
+  explicit TemplateError(const std::string& message)
+      : Error(ErrorKind::Infeasible, "snapshot", message) {}
 };
 
 /// A closed polygon in the arm's plane [m], vertices in order (the closing edge is implied).
@@ -42,24 +46,19 @@ struct TemplateRequest {
   double snapshot_resolution = 1e3;  ///< rectified snapshot pixels per world metre
 };
 
-/// World rectangle the template covers [m]: the base and the annulus of reach around the
-/// shoulder, plus one grid step, rounded outwards to whole grid steps.
+/// World rectangle the template covers [m]: workspace_bounds (the base and the disc of reach
+/// around the shoulder) plus one grid step, rounded outwards to whole grid steps. Throws
+/// Error{InvalidRequest, "grid_step"} unless grid_step is finite and > 0.
 [[nodiscard]] Eigen::AlignedBox2d template_world_rect(const Scene& scene, double grid_step);
-
-/// The forward-kinematics image of the boundary of the joint box [q_min, q_max] restricted to
-/// `elbow`'s beta range (Up: beta <= 0, Down: beta >= 0), as one closed polyline [m] with points
-/// at most `step` [rad] apart along each edge. Inside it the tool reaches every point on that
-/// branch within the joint limits. Empty if the branch has no beta within the limits.
-[[nodiscard]] std::vector<Vec2> joint_limit_boundary(const RobotParams& robot, Elbow elbow,
-                                                     double step);
 
 /// Throws TemplateError unless the scene can rectify a snapshot (camera.plane_homography), so a
 /// front end can say so before it reads the image.
 void check_snapshot_support(const Scene& scene);
 
-/// The template as SVG text (UTF-8). Throws TemplateError (snapshot without
-/// camera.plane_homography in the scene), vision::ImageError (snapshot that cannot be decoded)
-/// and std::invalid_argument (bad obstacle polygon, grid step or resolution).
+/// The template as SVG text (UTF-8). Throws armop::Error: TemplateError (snapshot without
+/// camera.plane_homography in the scene), InvalidInput on "snapshot" (an image that cannot be
+/// decoded; the message starts with snapshot_name), InvalidRequest on "obstacles", "grid_step" or
+/// "snapshot_resolution".
 [[nodiscard]] std::string drawing_template_svg(const Scene& scene, const TemplateRequest& request);
 
 }  // namespace armop

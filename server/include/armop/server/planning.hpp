@@ -25,12 +25,14 @@ struct PlanRequest {
   std::optional<double> dt;  ///< overrides control.dt [s]
 };
 
-/// Throws std::invalid_argument if the request's options contradict each other (checked before
-/// any file is read, so bad usage is reported as such).
+/// Throws Error{InvalidRequest} naming the field ("svg", "from", "to", "points", "path_id",
+/// "svg_origin", "svg_scale", "duration") if the request's options contradict each other; cheap,
+/// so a front end can check before it reads any file.
 void validate_plan_request(const PlanRequest& request);
 
-/// Throws planner::PlanningError or planner::SvgError (both mean exit code 1 at the CLI) and
-/// std::invalid_argument for a request that does not make sense (exit code 2).
+/// Throws armop::Error: InvalidRequest as validate_plan_request does, and whatever importing the
+/// drawing (planner::SvgError's kinds; the message then starts with svg_name) or planning it
+/// (planner::PlanningError, the timing options' Error) finds, each with its field.
 planner::PlannedTrajectory plan(const Scene& scene, const PlanRequest& request);
 
 /// One paragraph for the operator: duration, L, deviation, limit ratios, singularity margin.

@@ -8,6 +8,7 @@
 #include <string_view>
 #include <vector>
 
+#include "armop/model/error.hpp"
 #include "armop/model/types.hpp"
 
 namespace YAML {
@@ -16,10 +17,13 @@ class Node;
 
 namespace armop {
 
-/// A configuration error: `what()` reads "<file>:<line>: <key>: <problem>".
-class ConfigError : public std::runtime_error {
+/// A configuration error: `what()` reads "<file>:<line>: <key>: <problem>". A malformed document
+/// (InvalidInput) or one that cannot be read (Io). `field` stays empty: the message already names
+/// the file, line and key path, which no single request field could.
+class ConfigError : public Error {
  public:
-  using std::runtime_error::runtime_error;
+  explicit ConfigError(const std::string& message, ErrorKind kind = ErrorKind::InvalidInput)
+      : Error(kind, "", message) {}
 };
 
 /// A read-only view of one YAML mapping node with its origin (file, key path) for messages.

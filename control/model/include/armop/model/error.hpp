@@ -1,22 +1,23 @@
 #pragma once
 // The typed error at armop's library boundary. A library says what went wrong in the operator's
 // words and which input field it concerns; each front end translates: the CLI maps `field` to its
-// flag and `kind` to an exit code, the HTTP API maps `field` to a JSON field and `kind` to a status.
-// Libraries never name CLI flags or HTTP details.
+// flag and `kind` to an exit code, the HTTP API maps `field` to a JSON field and `kind` to a
+// status. Libraries never name CLI flags or HTTP details.
 #include <stdexcept>
 #include <string>
+#include <utility>
 
 namespace armop {
 
 enum class ErrorKind {
   InvalidRequest,  ///< the request contradicts itself or a value is out of range (CLI 2, HTTP 400)
   InvalidInput,    ///< an input document is malformed: SVG, CSV, YAML, mesh (CLI 1, HTTP 400)
-  Infeasible,      ///< well-formed but cannot be done: unreachable, over the limits (CLI 1, HTTP 400)
-  NotFound,        ///< a referenced object does not exist (CLI 1, HTTP 404)
-  Conflict,        ///< not in this state: a run is active, the robot faults (CLI 1, HTTP 409)
-  TooLarge,        ///< over a size limit (CLI 1, HTTP 413)
-  Io,              ///< a file or device failed (CLI 1, HTTP 500)
-  Cancelled,       ///< the caller cancelled the work (CLI 1, HTTP 409)
+  Infeasible,  ///< well-formed but cannot be done: unreachable, over the limits (CLI 1, HTTP 400)
+  NotFound,    ///< a referenced object does not exist (CLI 1, HTTP 404)
+  Conflict,    ///< not in this state: a run is active, the robot faults (CLI 1, HTTP 409)
+  TooLarge,    ///< over a size limit (CLI 1, HTTP 413)
+  Io,          ///< a file or device failed (CLI 1, HTTP 500)
+  Cancelled,   ///< the caller cancelled the work (CLI 1, HTTP 409)
 };
 
 const char* to_string(ErrorKind kind);

@@ -7,6 +7,7 @@
 #include <string_view>
 #include <vector>
 
+#include "armop/model/error.hpp"
 #include "armop/model/robot_params.hpp"
 
 namespace armop {
@@ -28,9 +29,12 @@ struct Trajectory {
   Vec4 state(std::size_t k) const;
 };
 
-class TrajectoryFormatError : public std::runtime_error {
+/// A trajectory CSV that is malformed (InvalidInput) or cannot be read (Io); field "trajectory".
+class TrajectoryFormatError : public Error {
  public:
-  using std::runtime_error::runtime_error;
+  explicit TrajectoryFormatError(const std::string& message,
+                                 ErrorKind kind = ErrorKind::InvalidInput)
+      : Error(kind, "trajectory", message) {}
 };
 
 /// The exact header of the trajectory CSV (no trailing newline).
@@ -41,8 +45,16 @@ std::string to_trajectory_csv(const Trajectory& traj, const RobotParams& p);
 /// line). Columns are found by name; extra columns are ignored; rows must be uniformly spaced.
 Trajectory parse_trajectory_csv(std::string_view text, const std::string& source_name);
 /// The trajectory at period `dt`, which must be an integer multiple of traj.dt (every n-th sample,
-/// plus the final sample if the motion would otherwise be cut short). Throws std::invalid_argument.
+/// plus the final sample if the motion would otherwise be cut short). Throws
+/// Error{InvalidRequest, "dt"} otherwise.
 Trajectory resample_to_period(const Trajectory& traj, double dt);
+
+/// The one check that a trajectory stays within the robot's joint position limits and joint
+/// velocity limits (|qd| <= qd_max), for the planner's own output and for a trajectory read from a
+/// file alike. Allows 1e-6 rad beyond a position limit and 1e-6 of a velocity limit, the round-off
+/// of a CSV round trip. Throws Error{Infeasible, "trajectory"} naming the first offending sample as
+/// its CSV row (sample index + 2: the header is row 1), its time and the joint.
+void check_trajectory_limits(const RobotParams& p, const Trajectory& traj);
 
 /// Reads a file and parses it; errors name the path.
 Trajectory load_trajectory_csv(const std::string& path);
