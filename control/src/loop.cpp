@@ -46,6 +46,11 @@ LoopClock::LoopClock(double period) : period_(period) {
   if (!(period > 0.0)) throw std::invalid_argument("loop clock: expected a period > 0 s");
 }
 
+void LoopClock::set_period(double period) {
+  if (!(period > 0.0)) throw std::invalid_argument("loop clock: expected a period > 0 s");
+  period_ = period;
+}
+
 double SimulatedClock::wait_for_tick(std::uint64_t k) {
   // Advance tick by tick with the same period, so the plant integrates exactly the steps a
   // hand-written simulation loop would.
@@ -214,6 +219,12 @@ LoopStatus LoopRunner::tick(Controller* idle, const std::stop_token& stop) {
     }
   }
   return result;
+}
+
+void LoopRunner::retime(double period) {
+  clock_.set_period(period);
+  started_ = false;
+  tick_ = 0;
 }
 
 LoopStatus LoopRunner::run(RunProgram& program, const std::stop_token& stop) {

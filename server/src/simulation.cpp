@@ -147,14 +147,12 @@ std::string qp_to_json(const control::CondensedQp& qp) {
   return j.dump();
 }
 
-SimulationResult simulate(const Scene& scene, const Trajectory& planned,
-                          const SimulateRequest& req) {
+void validate_controller_choice(const ControllerChoice& req, const std::string& kind) {
   if (req.feedback != "encoder") {
     throw std::invalid_argument("--feedback " + req.feedback +
                                 ": only encoder feedback is available in this build (camera "
                                 "feedback arrives with the vision module)");
   }
-  const std::string kind = req.controller.value_or(scene.control.controller);
   if (kind != "mpc" && kind != "ff" && kind != "pid") {
     throw std::invalid_argument("--controller must be mpc, ff or pid, got '" + kind + "'");
   }
@@ -164,44 +162,70 @@ SimulationResult simulate(const Scene& scene, const Trajectory& planned,
         "--prediction, --horizon, --cost-indexing, --paper and --dump-qp apply to --controller mpc "
         "only");
   }
-  const double dt = req.dt.value_or(scene.control.dt);
-  const Trajectory traj = resample_to_period(planned, dt);
-  check_trajectory_against_limits(scene.robot, traj);
+}
 
+Trajectory trajectory_for_run(const Scene& scene, const Trajectory& planned,
+                              const ControllerChoice& req) {
+  const double dt = req.dt.value_or(scene.control.dt);
+  Trajectory traj = resample_to_period(planned, dt);
+  check_trajectory_against_limits(scene.robot, traj);
+  return traj;
+}
+
+BuiltController make_controller(const Scene& scene, const Trajectory& traj,
+                                const ControllerChoice& req) {
+  const std::string kind = req.controller.value_or(scene.control.controller);
+  validate_controller_choice(req, kind);
+  const double dt = traj.dt;
+  BuiltController built;
+  if (kind == "ff") {
+    built.controller = std::make_unique<control::FeedForwardController>(scene.robot, traj);
+    built.description = "ff (feed-forward only, eq. 12)";
+    return built;
+  }
+  if (kind == "pid") {
+    built.controller =
+        std::make_unique<control::PidController>(scene.robot, traj, scene.control.pid);
+    built.description = "pid (decentralised PID + feed-forward, anti-windup)";
+    return built;
+  }
+  control::MpcConfig cfg = req.paper_mpc ? control::MpcConfig::paper() : scene.control.mpc;
+  cfg.dt = dt;
+  if (req.prediction) cfg.prediction = *req.prediction;
+  if (req.horizon) cfg.horizon = *req.horizon;
+  if (req.printed_cost_indexing) cfg.printed_cost_indexing = *req.printed_cost_indexing;
+  cfg.validate();
+  if (std::abs(dt - scene.control.dt) > 1e-12 && !req.paper_mpc) {
+    char w[200];
+    std::snprintf(w, sizeof w,
+                  "the scene's MPC settings are tuned for %.0f ms, running at %.0f ms; the LTV "
+                  "prediction is sensitive to this (see scene-200ms.yaml)",
+                  scene.control.dt * 1e3, dt * 1e3);
+    built.warnings.emplace_back(w);
+  }
+  auto mpc = std::make_unique<control::MpcController>(scene.robot, traj, cfg);
+  built.mpc = mpc.get();
+  char buf[160];
+  std::snprintf(buf, sizeof buf, "mpc (%s prediction, N=%d%s%s)",
+                control::to_string(cfg.prediction), cfg.horizon,
+                cfg.offset_free ? ", offset-free" : "", req.paper_mpc ? ", paper settings" : "");
+  built.description = buf;
+  built.controller = std::move(mpc);
+  return built;
+}
+
+SimulationResult simulate(const Scene& scene, const Trajectory& planned,
+                          const SimulateRequest& req) {
+  validate_controller_choice(req, req.controller.value_or(scene.control.controller));
+  const Trajectory traj = trajectory_for_run(scene, planned, req);
+  const double dt = traj.dt;
+  BuiltController built = make_controller(scene, traj, req);
   SimulationResult result;
   result.dt = dt;
-  std::unique_ptr<control::Controller> controller;
-  control::MpcController* mpc_ptr = nullptr;
-  if (kind == "ff") {
-    controller = std::make_unique<control::FeedForwardController>(scene.robot, traj);
-    result.controller = "ff (feed-forward only, eq. 12)";
-  } else if (kind == "pid") {
-    controller = std::make_unique<control::PidController>(scene.robot, traj, scene.control.pid);
-    result.controller = "pid (decentralised PID + feed-forward, anti-windup)";
-  } else {
-    control::MpcConfig cfg = req.paper_mpc ? control::MpcConfig::paper() : scene.control.mpc;
-    cfg.dt = dt;
-    if (req.prediction) cfg.prediction = *req.prediction;
-    if (req.horizon) cfg.horizon = *req.horizon;
-    if (req.printed_cost_indexing) cfg.printed_cost_indexing = *req.printed_cost_indexing;
-    cfg.validate();
-    if (std::abs(dt - scene.control.dt) > 1e-12 && !req.paper_mpc) {
-      char w[200];
-      std::snprintf(w, sizeof w,
-                    "the scene's MPC settings are tuned for %.0f ms, running at %.0f ms; the LTV "
-                    "prediction is sensitive to this (see scene-200ms.yaml)",
-                    scene.control.dt * 1e3, dt * 1e3);
-      result.warnings.emplace_back(w);
-    }
-    auto mpc = std::make_unique<control::MpcController>(scene.robot, traj, cfg);
-    mpc_ptr = mpc.get();
-    char buf[160];
-    std::snprintf(buf, sizeof buf, "mpc (%s prediction, N=%d%s%s)",
-                  control::to_string(cfg.prediction), cfg.horizon,
-                  cfg.offset_free ? ", offset-free" : "", req.paper_mpc ? ", paper settings" : "");
-    result.controller = buf;
-    controller = std::move(mpc);
-  }
+  result.controller = built.description;
+  result.warnings = built.warnings;
+  control::MpcController* mpc_ptr = built.mpc;
+  std::unique_ptr<control::Controller> controller = std::move(built.controller);
 
   control::SimulatedRobot robot(scene.robot,
                                 req.ideal_plant ? control::PlantConfig::ideal() : scene.plant);

@@ -35,6 +35,8 @@ class LoopClock : public StepClock {
  public:
   explicit LoopClock(double period);
   double period() const { return period_; }
+  /// A new period; takes effect at the next start(). Throws unless period > 0.
+  void set_period(double period);
   /// Tick 0 is now. Allocation-free.
   virtual void start() = 0;
   /// Returns when tick k is due (at once if it is overdue). Returns the lateness [s] >= 0 of the
@@ -160,6 +162,10 @@ class LoopRunner {
   const LoopTiming& timing() const { return timing_; }
   /// The clock's next tick index (ticks so far).
   std::uint64_t next_tick() const { return tick_; }
+
+  /// Switches the loop to a new period between programs: the clock restarts at the next tick
+  /// (tick 0 then), so a run at its own period starts on a fresh time base. Not during a program.
+  void retime(double period);
 
   /// Runs `program` to its end (a simulation, or a blocking live run). Allocation-free.
   LoopStatus run(RunProgram& program, const std::stop_token& stop = {});

@@ -1,6 +1,7 @@
 #pragma once
 // `armop simulate` as a library call: scene + trajectory + controller choice in, run summary and
 // log out. The closed loop runs against the simulated plant with the scene's mismatch.
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
@@ -11,18 +12,37 @@
 
 namespace armop {
 
-struct SimulateRequest {
+/// Which controller runs and how (CLI flags of `armop simulate`, fields of POST /api/runs).
+struct ControllerChoice {
   std::optional<std::string> controller;  ///< mpc | ff | pid; default: the scene's
   std::optional<control::Prediction> prediction;
   std::string feedback = "encoder";  ///< encoder (vision arrives with the vision issue)
   std::optional<double> dt;          ///< controller period; a multiple of the trajectory's
   std::optional<int> horizon;
   std::optional<bool> printed_cost_indexing;  ///< cost (22) read literally (see MpcConfig)
-  /// Writes every condensed QP as JSON lines here (MPC only). I/O on the loop: debugging only.
+  /// Writes every condensed QP as JSON lines here (MPC only; `armop simulate`).
   std::optional<std::string> dump_qp_path;
-  bool paper_mpc = false;    ///< the paper's MPC settings instead of the scene's
+  bool paper_mpc = false;  ///< the paper's MPC settings instead of the scene's
+};
+
+struct SimulateRequest : ControllerChoice {
   bool ideal_plant = false;  ///< no plant mismatch (for comparisons)
 };
+
+/// A controller built for one trajectory, with what the operator should know about it.
+struct BuiltController {
+  std::unique_ptr<control::Controller> controller;
+  control::MpcController* mpc = nullptr;  ///< the same object when it is an MPC
+  std::string description;                ///< e.g. "mpc (time_varying prediction, N=5)"
+  std::vector<std::string> warnings;
+};
+
+/// The planned trajectory at the choice's period, checked against the scene's joint limits.
+Trajectory trajectory_for_run(const Scene& scene, const Trajectory& planned,
+                              const ControllerChoice& choice);
+/// Builds the chosen controller for `traj` (already at its period).
+BuiltController make_controller(const Scene& scene, const Trajectory& traj,
+                                const ControllerChoice& choice);
 
 struct SimulationResult {
   std::string controller;  ///< what ran, e.g. "mpc (time_varying, N=5)"

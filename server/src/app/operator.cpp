@@ -1,0 +1,1275 @@
+// The operator server's core. Threads and what they own:
+//  * the loop thread: the robot backend, the LoopRunner, the hold controller. It reads commands
+//    from atomics (the mailbox) and writes samples into a preallocated SPSC ring and its state
+//    into a lock-free snapshot; it never takes a lock, allocates or does I/O once started.
+//  * the writer thread: drains the ring into the store (batched, so a crash loses at most the
+//    last batch) and the live stream, publishes state events at 25 Hz, records run ends.
+//  * the planner thread: one planning job at a time from a queue.
+//  * callers (HTTP handlers): prepare runs (trajectory, controllers; allocation happens here) and
+//    hand them to the loop through a single-slot mailbox; read the snapshot; query the store.
+#include "armop/server/operator.hpp"
+
+#include <algorithm>
+#include <array>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <condition_variable>
+#include <cstdio>
+#include <deque>
+#include <map>
+#include <mutex>
+#include <optional>
+#include <stop_token>
+#include <thread>
+
+#include "armop/control/baselines.hpp"
+#include "armop/control/loop.hpp"
+#include "armop/control/simulated_robot.hpp"
+#include "armop/control/spsc_ring.hpp"
+#include "armop/model/config_reader.hpp"
+#include "armop/model/error.hpp"
+#include "armop/model/kinematics.hpp"
+#include "armop/model/workspace.hpp"
+#include "armop/planner/path_geometry.hpp"
+#include "armop/planner/svg.hpp"
+#include "armop/server/drawing_template.hpp"
+#include "armop/server/mcap_writer.hpp"
+#include "armop/server/planning.hpp"
+#include "armop/server/run_store.hpp"
+#include "armop/server/simulation.hpp"
+
+namespace armop {
+namespace {
+
+using nlohmann::json;
+using control::RunLogRow;
+
+std::int64_t now_ms() {
+  return std::chrono::duration_cast<std::chrono::milliseconds>(
+             std::chrono::system_clock::now().time_since_epoch())
+      .count();
+}
+
+json vec2_json(const Vec2& v) { return json::array({v[0], v[1]}); }
+
+json polyline_json(const std::vector<Eigen::Vector2d>& pts) {
+  json a = json::array();
+  for (const auto& p : pts) a.push_back(json::array({p[0], p[1]}));
+  return a;
+}
+
+// At most `n` points of a polyline, evenly picked, first and last kept: previews need the shape,
+// not every flattening point.
+std::vector<Eigen::Vector2d> decimated(const std::vector<Eigen::Vector2d>& pts, std::size_t n) {
+  if (pts.size() <= n || n < 2) return pts;
+  std::vector<Eigen::Vector2d> out;
+  out.reserve(n);
+  for (std::size_t i = 0; i < n; ++i) out.push_back(pts[i * (pts.size() - 1) / (n - 1)]);
+  return out;
+}
+
+[[noreturn]] void bad_field(const std::string& field, const std::string& message) {
+  throw Error(ErrorKind::InvalidRequest, field, message);
+}
+
+// Typed reads of an optional request field: a wrong type is a 400 naming the field.
+std::optional<double> number_field(const json& j, const char* key) {
+  if (!j.contains(key) || j[key].is_null()) return std::nullopt;
+  if (!j[key].is_number()) bad_field(key, std::string(key) + " must be a number");
+  const double v = j[key].get<double>();
+  if (!std::isfinite(v)) bad_field(key, std::string(key) + " must be finite");
+  return v;
+}
+std::optional<std::string> string_field(const json& j, const char* key) {
+  if (!j.contains(key) || j[key].is_null()) return std::nullopt;
+  if (!j[key].is_string()) bad_field(key, std::string(key) + " must be a string");
+  return j[key].get<std::string>();
+}
+std::optional<Vec2> point_field(const json& j, const char* key) {
+  if (!j.contains(key) || j[key].is_null()) return std::nullopt;
+  const json& a = j[key];
+  if (!a.is_array() || a.size() != 2 || !a[0].is_number() || !a[1].is_number()) {
+    bad_field(key, std::string(key) + " must be [x, y] in metres");
+  }
+  const Vec2 v(a[0].get<double>(), a[1].get<double>());
+  if (!v.allFinite()) bad_field(key, std::string(key) + " must be finite");
+  return v;
+}
+void only_keys(const json& j, std::initializer_list<const char*> known) {
+  if (!j.is_object()) bad_field("", "the request body must be a JSON object");
+  for (const auto& [k, v] : j.items()) {
+    if (std::find_if(known.begin(), known.end(), [&](const char* s) { return k == s; }) ==
+        known.end()) {
+      std::string list;
+      for (const char* s : known) list += std::string(list.empty() ? "" : ", ") + s;
+      bad_field(k, "unknown field '" + k + "' (known: " + list + ")");
+    }
+  }
+}
+
+json metrics_json(const control::RunSummary& s) {
+  return json{{"steps", s.steps},
+              {"max_e_ee", s.max_e_ee},
+              {"rms_e_ee", s.rms_e_ee},
+              {"max_e_ee_true", s.max_e_ee_true},
+              {"rms_e_ee_true", s.rms_e_ee_true},
+              {"max_abs_u", s.max_abs_u},
+              {"constrained_steps", s.constrained_steps},
+              {"fallback_steps", s.fallback_steps},
+              {"solve_time_median", s.solve_time_median},
+              {"solve_time_p99", s.solve_time_p99},
+              {"solve_time_max", s.solve_time_max},
+              {"iterations_mean", s.iterations_mean},
+              {"iterations_max", s.iterations_max}};
+}
+
+// The run-log CSV columns as JSON rows, for the live stream and GET .../samples.
+json sample_columns() {
+  json cols = json::array();
+  const std::string header = control::run_log_csv_header();
+  std::size_t start = 0;
+  while (start <= header.size()) {
+    const std::size_t comma = header.find(',', start);
+    cols.push_back(header.substr(start, comma == std::string::npos ? std::string::npos
+                                                                   : comma - start));
+    if (comma == std::string::npos) break;
+    start = comma + 1;
+  }
+  return cols;
+}
+
+json sample_row(const RunLogRow& r) {
+  return json::array({r.t,
+                      r.q_des[0],
+                      r.q_des[1],
+                      r.qd_des[0],
+                      r.qd_des[1],
+                      r.q[0],
+                      r.q[1],
+                      r.qd[0],
+                      r.qd[1],
+                      r.u[0],
+                      r.u[1],
+                      r.u_ff[0],
+                      r.u_ff[1],
+                      r.e_ee,
+                      r.q_true[0],
+                      r.q_true[1],
+                      r.e_ee_true,
+                      r.iterations,
+                      r.solve_time * 1e6,
+                      control::to_string(r.status),
+                      r.constrained ? 1 : 0,
+                      r.qp_status,
+                      control::to_string(r.phase),
+                      r.k,
+                      r.lateness * 1e6,
+                      r.t_estimate * 1e6,
+                      r.t_build * 1e6,
+                      r.t_solve * 1e6,
+                      r.t_io * 1e6});
+}
+
+json samples_json(const std::string& run_id, std::uint32_t from,
+                  const std::vector<RunLogRow>& rows) {
+  json out{{"run_id", run_id}, {"from", from}, {"columns", sample_columns()}};
+  json a = json::array();
+  for (const RunLogRow& r : rows) a.push_back(sample_row(r));
+  out["rows"] = std::move(a);
+  return out;
+}
+
+// Robot modes as the loop publishes them.
+enum class Mode : int { Holding = 0, Running = 1, Braked = 2, Fault = 3 };
+const char* to_string(Mode m) {
+  switch (m) {
+    case Mode::Holding: return "holding";
+    case Mode::Running: return "running";
+    case Mode::Braked: return "braked";
+    case Mode::Fault: return "fault";
+  }
+  return "?";
+}
+
+// The loop's state for readers on other threads: a seqlock over atomics (no torn reads, no
+// locks, no data race in the memory model's sense).
+class StateSnapshot {
+ public:
+  enum Field {
+    T, Q1, Q2, QD1, QD2, U1, U2, QT1, QT2, MODE, RUN_K, PHASE, TICKS, MISSED, DROPPED, LATENESS,
+    MAX_LATENESS, STEP, MAX_STEP, PERIOD, kCount
+  };
+  struct Values {
+    std::array<double, kCount> v{};
+    double operator[](Field f) const { return v[f]; }
+  };
+  void write(const Values& values) {
+    const std::uint64_t s = seq_.load(std::memory_order_relaxed);
+    seq_.store(s + 1, std::memory_order_relaxed);
+    std::atomic_thread_fence(std::memory_order_release);
+    for (int i = 0; i < kCount; ++i) v_[i].store(values.v[i], std::memory_order_relaxed);
+    seq_.store(s + 2, std::memory_order_release);
+  }
+  Values read() const {
+    Values out;
+    for (;;) {
+      const std::uint64_t s0 = seq_.load(std::memory_order_acquire);
+      if (s0 & 1) {
+        std::this_thread::yield();
+        continue;
+      }
+      for (int i = 0; i < kCount; ++i) out.v[i] = v_[i].load(std::memory_order_relaxed);
+      std::atomic_thread_fence(std::memory_order_acquire);
+      if (seq_.load(std::memory_order_relaxed) == s0) return out;
+    }
+  }
+
+ private:
+  std::atomic<std::uint64_t> seq_{0};
+  std::array<std::atomic<double>, kCount> v_{};
+};
+
+// A run handed to the loop: everything it executes plus its stop source. Built by a caller.
+struct ActiveRun {
+  std::string id, plan_id;
+  control::RunProgram program;
+  std::stop_source stop;
+  std::size_t total_samples = 0;
+  double duration = 0.0;  // of the whole program [s]
+  double dt = 0.02;
+  std::int64_t started_ms = 0;
+  json settings;
+};
+
+// What the loop tells the writer when a run ends.
+struct RunEnd {
+  ActiveRun* run = nullptr;
+  control::LoopStatus status = control::LoopStatus::Completed;
+  const char* reason = "";
+  std::uint32_t samples = 0;
+};
+
+struct PlanJob {
+  std::string id;
+  json request;
+};
+
+}  // namespace
+
+struct Operator::Impl {
+  explicit Impl(const OperatorOptions& options);
+  ~Impl();
+
+  // Setup.
+  OperatorOptions options;
+  Scene scene;
+  RunStore store;
+  EventHub hub{32, 2048};
+  std::int64_t started_ms = now_ms();
+  json scene_doc;
+
+  // The robot and its loop (loop thread only, after start).
+  control::SimulatedRobot robot;
+  control::WallClock clock;
+  control::SpscRing<RunLogRow> samples{8192};
+  control::SpscRing<RunEnd> ends{16};
+  class RingSink final : public control::SampleSink {
+   public:
+    explicit RingSink(control::SpscRing<RunLogRow>& r) : ring(r) {}
+    bool on_sample(const RunLogRow& row) override { return ring.try_push(row); }
+    control::SpscRing<RunLogRow>& ring;
+  } sink{samples};
+  control::LoopRunner runner;
+  control::HoldController hold;
+  StateSnapshot snapshot;
+
+  // Mailbox (callers -> loop): lock-free.
+  std::atomic<ActiveRun*> pending{nullptr};
+  std::atomic<ActiveRun*> running{nullptr};  // published by the loop
+  std::atomic<bool> clear_fault_request{false};
+  std::atomic<bool> fault{false};
+  std::atomic<bool> quit{false};
+  std::atomic<bool> loop_exited{false};
+
+  // Runs: ownership stays here until the writer has recorded the end.
+  std::mutex runs_mutex;  // callers and writer; never the loop
+  std::unique_ptr<ActiveRun> current;
+  std::string last_stop_reason;
+  std::map<std::string, double> run_max_e;  // live max e_ee per run id (writer)
+
+  // Plans.
+  std::mutex plans_mutex;
+  std::condition_variable plans_cv;
+  std::deque<PlanJob> plan_queue;
+  std::map<std::string, double> plan_progress;
+  std::string cancel_plan_id;
+
+  std::thread loop_thread, writer_thread, planner_thread;
+  std::atomic<bool> stopping{false};
+  bool shut_down = false;
+  std::mutex shutdown_mutex;
+
+  void loop_main();
+  void writer_main();
+  void planner_main();
+  void publish_snapshot(Mode mode);
+  void record_end(const RunEnd& end, std::vector<RunLogRow>& pending_rows);
+  void flush(ActiveRun* run, std::vector<RunLogRow>& rows, control::RunMetrics* metrics);
+  void run_plan(const PlanJob& job);
+  json status_doc() const;
+  Mode mode() const {
+    return static_cast<Mode>(static_cast<int>(snapshot.read()[StateSnapshot::MODE]));
+  }
+  std::unique_ptr<ActiveRun> prepare_run(const json& request);
+  control::RunMetrics metrics{1 << 16};  // writer thread
+  // Live tool error of the active run (writer writes, status readers read).
+  std::atomic<double> max_e_live{0.0}, last_e_live{0.0};
+};
+
+namespace {
+
+json make_scene_doc(const Scene& s) {
+  const RobotParams& p = s.robot;
+  json robot{{"l0", p.l0},
+             {"l1", p.l1},
+             {"l2", p.l2},
+             {"q_min", vec2_json(p.q_min)},
+             {"q_max", vec2_json(p.q_max)},
+             {"qd_max", vec2_json(p.qd_max)},
+             {"qdd_max", vec2_json(p.qdd_max)},
+             {"u_max", vec2_json(p.u_max)},
+             {"elbow", to_string(p.elbow)}};
+  if (const auto rest = rest_pose(p)) robot["rest_pose"] = vec2_json(*rest);
+  const ReachAnnulus reach = reach_annulus(p);
+  const Eigen::AlignedBox2d box = workspace_bounds(p);
+  json reachable = json::object();
+  for (Elbow e : {Elbow::Up, Elbow::Down}) {
+    const std::vector<Vec2> b = joint_limit_boundary(p, e, 0.01);
+    json a = json::array();
+    for (const Vec2& v : b) a.push_back(vec2_json(v));
+    reachable[to_string(e)] = std::move(a);
+  }
+  json drawing{{"origin", vec2_json(s.drawing.origin)}};
+  drawing["scale"] = s.drawing.scale ? json(*s.drawing.scale) : json(nullptr);
+  return json{{"name", s.name},
+              {"description", s.description},
+              {"path", s.path},
+              {"robot", robot},
+              {"workspace",
+               {{"shoulder", vec2_json(shoulder_position(p))},
+                {"reach_min", reach.inner},
+                {"reach_max", reach.outer},
+                {"bounds",
+                 json::array({box.min()[0], box.min()[1], box.max()[0], box.max()[1]})},
+                {"reachable", reachable}}},
+              {"drawing", drawing},
+              {"planning", {{"tolerance", s.planning.tolerance}}},
+              {"control",
+               {{"dt", s.control.dt},
+                {"controller", s.control.controller},
+                {"horizon", s.control.mpc.horizon},
+                {"prediction", control::to_string(s.control.mpc.prediction)}}}};
+}
+
+Vec2 start_pose(const Scene& s) {
+  const auto rest = rest_pose(s.robot);
+  return rest ? *rest : Vec2(0.5 * (s.robot.q_min + s.robot.q_max));
+}
+
+}  // namespace
+
+Operator::Impl::Impl(const OperatorOptions& opts)
+    : options(opts),
+      scene(load_scene(opts.scene_path)),
+      store(opts.data_dir),
+      robot(scene.robot, scene.plant),
+      clock(robot, scene.control.dt),
+      runner(scene.robot, robot, &robot, clock, sink),
+      hold(scene.robot, scene.control.pid, scene.control.dt) {
+  if (opts.backend != "simulated") {
+    throw Error(ErrorKind::InvalidRequest, "backend",
+                "backend '" + opts.backend +
+                    "' is not available in this build (only the simulated robot; CAN backends "
+                    "come with the hardware issue)");
+  }
+  scene_doc = make_scene_doc(scene);
+  // The simulated arm starts at rest in its rest pose, held there.
+  const Vec2 q0 = start_pose(scene);
+  Vec4 x0;
+  x0 << q0 + scene.plant.joint_offsets, Vec2::Zero();
+  robot.reset(x0, 0.0);
+  hold.set_target(q0);
+  for (const std::string& id : store.aborted_at_open()) {
+    last_stop_reason = "run " + id + " was aborted: the server ended while it ran";
+  }
+  publish_snapshot(Mode::Holding);
+  loop_thread = std::thread([this] { loop_main(); });
+  writer_thread = std::thread([this] { writer_main(); });
+  planner_thread = std::thread([this] { planner_main(); });
+}
+
+Operator::Impl::~Impl() = default;
+
+void Operator::Impl::publish_snapshot(Mode m) {
+  StateSnapshot::Values v;
+  const control::JointState& s = runner.last_measurement();
+  const control::LoopTiming& t = runner.timing();
+  const Vec2 qt = robot.true_angles();
+  const Vec2& u = runner.last_command();
+  v.v = {s.t,
+         s.q[0],
+         s.q[1],
+         s.qd[0],
+         s.qd[1],
+         u[0],
+         u[1],
+         qt[0],
+         qt[1],
+         static_cast<double>(static_cast<int>(m)),
+         static_cast<double>(runner.run_samples()),
+         runner.phase() == control::RunPhase::Approach ? 0.0 : 1.0,
+         static_cast<double>(t.ticks),
+         static_cast<double>(t.missed_deadlines),
+         static_cast<double>(t.dropped_samples),
+         t.last_lateness,
+         t.max_lateness,
+         t.last_step_time,
+         t.max_step_time,
+         clock.period()};
+  snapshot.write(v);
+}
+
+void Operator::Impl::loop_main() {
+  ActiveRun* run = nullptr;
+  std::stop_token token;
+  bool braked = false;
+  while (!quit.load(std::memory_order_acquire)) {
+    if (run == nullptr) {
+      if (ActiveRun* next = pending.exchange(nullptr, std::memory_order_acq_rel)) {
+        if (braked) braked = robot.release() != control::RobotStatus::Ok;
+        if (braked) {
+          fault.store(true, std::memory_order_release);
+          if (!ends.try_push({next, control::LoopStatus::Faulted, "the robot refused to release its brakes", 0})) {
+            // The writer drains ends within milliseconds; 16 slots are never all in use.
+          }
+        } else {
+          run = next;
+          token = run->stop.get_token();
+          if (run->dt != clock.period()) runner.retime(run->dt);
+          runner.begin(run->program);
+          running.store(run, std::memory_order_release);
+        }
+      }
+      if (clear_fault_request.exchange(false, std::memory_order_acq_rel)) {
+        if (robot.release() == control::RobotStatus::Ok) {
+          fault.store(false, std::memory_order_release);
+          braked = false;
+          hold.set_target(runner.last_measurement().q);
+        }
+      }
+    }
+    const bool holding = !braked && !fault.load(std::memory_order_relaxed);
+    const control::LoopStatus status = runner.tick(holding ? &hold : nullptr, token);
+    if (run != nullptr && status != control::LoopStatus::Running) {
+      const bool ok = status == control::LoopStatus::Completed;
+      if (clock.period() != scene.control.dt) runner.retime(scene.control.dt);
+      if (ok) {
+        hold.set_target(runner.last_measurement().q);
+      } else {
+        braked = true;  // the runner brought the robot to a safe stop
+        if (status == control::LoopStatus::Faulted) fault.store(true, std::memory_order_release);
+      }
+      while (!ends.try_push({run, status, runner.stop_reason(), runner.run_samples()})) {
+        // Never full in practice (one end per run, drained at 100 Hz); a run end must not be lost.
+        std::this_thread::yield();
+      }
+      running.store(nullptr, std::memory_order_release);
+      run = nullptr;
+      token = {};
+    }
+    Mode m = Mode::Holding;
+    if (fault.load(std::memory_order_relaxed)) {
+      m = Mode::Fault;
+    } else if (run != nullptr) {
+      m = Mode::Running;
+    } else if (braked) {
+      m = Mode::Braked;
+    }
+    publish_snapshot(m);
+  }
+  // Shutdown: a moving robot is brought to a safe stop before the loop ends.
+  if (run != nullptr) {
+    robot.safe_stop();
+    while (!ends.try_push({run, control::LoopStatus::Stopped, "stopped: the server shut down",
+                           runner.run_samples()})) {
+      std::this_thread::yield();
+    }
+    running.store(nullptr, std::memory_order_release);
+  }
+  loop_exited.store(true, std::memory_order_release);
+}
+
+void Operator::Impl::flush(ActiveRun* run, std::vector<RunLogRow>& rows,
+                           control::RunMetrics* m) {
+  if (rows.empty() || run == nullptr) return;
+  try {
+    store.append_samples(run->id, rows);
+  } catch (const std::exception& e) {
+    // Storage trouble must not stop the robot or the stream; the run's end records it.
+    std::lock_guard<std::mutex> lock(runs_mutex);
+    last_stop_reason = std::string("storing samples failed: ") + e.what();
+  }
+  if (m != nullptr) {
+    double max_e = max_e_live.load(std::memory_order_relaxed);
+    for (const RunLogRow& r : rows) {
+      m->add(r);
+      if (r.phase == control::RunPhase::Trajectory) max_e = std::max(max_e, r.e_ee);
+    }
+    max_e_live.store(max_e, std::memory_order_relaxed);
+    last_e_live.store(rows.back().e_ee, std::memory_order_relaxed);
+  }
+  hub.publish("samples", samples_json(run->id, rows.front().k, rows).dump());
+  rows.clear();
+}
+
+void Operator::Impl::record_end(const RunEnd& end, std::vector<RunLogRow>& rows) {
+  flush(end.run, rows, &metrics);
+  const control::RunSummary summary = control::finish_summary(metrics, end.status, end.reason);
+  std::string outcome = control::to_string(end.status);
+  std::string reason = end.reason != nullptr ? end.reason : "";
+  try {
+    store.finish_run(end.run->id, outcome, reason, metrics_json(summary).dump(), now_ms());
+  } catch (const std::exception& e) {
+    reason += std::string(reason.empty() ? "" : "; ") + "recording the end failed: " + e.what();
+  }
+  hub.publish("run", json{{"id", end.run->id},
+                          {"event", "ended"},
+                          {"outcome", outcome},
+                          {"stop_reason", reason},
+                          {"metrics", metrics_json(summary)}}
+                         .dump());
+  std::lock_guard<std::mutex> lock(runs_mutex);
+  if (!reason.empty()) last_stop_reason = reason;
+  if (current.get() == end.run) current.reset();
+}
+
+void Operator::Impl::writer_main() {
+  using Clock = std::chrono::steady_clock;
+  std::vector<RunLogRow> batch;
+  batch.reserve(1024);
+  ActiveRun* batch_run = nullptr;
+  auto last_flush = Clock::now();
+  auto last_state = Clock::now();
+  bool announced_trajectory = false;
+  for (;;) {
+    const bool loop_done = loop_exited.load(std::memory_order_acquire);
+    RunLogRow row;
+    ActiveRun* live = running.load(std::memory_order_acquire);
+    while (samples.try_pop(row)) {
+      if (row.k == 0) {
+        // A new run's first sample: the run that the loop published (or the last one, if it
+        // already ended within this drain).
+        std::lock_guard<std::mutex> lock(runs_mutex);
+        batch_run = current.get();
+        metrics.reset();
+        max_e_live.store(0.0);
+        last_e_live.store(0.0);
+        announced_trajectory = false;
+      }
+      if (!announced_trajectory && row.phase == control::RunPhase::Trajectory && batch_run) {
+        announced_trajectory = true;
+        hub.publish("run", json{{"id", batch_run->id}, {"event", "trajectory"}}.dump());
+      }
+      batch.push_back(row);
+      if (batch.size() >= 500) {
+        flush(batch_run, batch, &metrics);
+        last_flush = Clock::now();
+      }
+    }
+    RunEnd end;
+    while (ends.try_pop(end)) {
+      // Rows of this run still in the ring were pushed before its end: drain them first.
+      while (samples.try_pop(row)) batch.push_back(row);
+      if (end.samples == 0) {
+        std::lock_guard<std::mutex> lock(runs_mutex);
+        batch_run = end.run;
+        metrics.reset();
+      }
+      record_end(end, batch);
+      batch_run = nullptr;
+    }
+    const auto now = Clock::now();
+    if (now - last_flush >= std::chrono::milliseconds(100)) {
+      flush(batch_run, batch, &metrics);
+      last_flush = now;
+    }
+    if (now - last_state >= std::chrono::milliseconds(40)) {
+      last_state = now;
+      const StateSnapshot::Values v = snapshot.read();
+      const Vec2 q(v[StateSnapshot::Q1], v[StateSnapshot::Q2]);
+      json st{{"t", v[StateSnapshot::T]},
+              {"mode", to_string(static_cast<Mode>(static_cast<int>(v[StateSnapshot::MODE])))},
+              {"q", vec2_json(q)},
+              {"qd", json::array({v[StateSnapshot::QD1], v[StateSnapshot::QD2]})},
+              {"u", json::array({v[StateSnapshot::U1], v[StateSnapshot::U2]})},
+              {"tool", vec2_json(end_effector(scene.robot, q))},
+              {"k", static_cast<std::uint64_t>(v[StateSnapshot::RUN_K])}};
+      st["run_id"] = live != nullptr ? json(live->id) : json(nullptr);
+      hub.publish("state", st.dump());
+    }
+    if (loop_done && samples.empty() && ends.empty()) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  flush(batch_run, batch, &metrics);
+}
+
+// --- plans -------------------------------------------------------------------------------------
+
+void Operator::Impl::planner_main() {
+  for (;;) {
+    PlanJob job;
+    {
+      std::unique_lock<std::mutex> lock(plans_mutex);
+      plans_cv.wait(lock, [&] { return stopping.load() || !plan_queue.empty(); });
+      if (stopping.load()) return;
+      job = std::move(plan_queue.front());
+      plan_queue.pop_front();
+      if (cancel_plan_id == job.id) {
+        cancel_plan_id.clear();
+        continue;
+      }
+    }
+    run_plan(job);
+  }
+}
+
+namespace {
+
+PlanRequest plan_request_from(const json& j, const RunStore& store, std::string& path_id,
+                              std::string& candidate) {
+  only_keys(j, {"path_id", "candidate", "elbow", "tolerance_mm", "duration", "time_scale",
+                "svg_origin", "svg_scale", "from", "to"});
+  PlanRequest req;
+  if (auto e = string_field(j, "elbow")) {
+    if (*e != "up" && *e != "down") bad_field("elbow", "elbow must be \"up\" or \"down\"");
+    req.elbow = elbow_from_string(*e);
+  }
+  if (auto t = number_field(j, "tolerance_mm")) {
+    if (!(*t > 0)) bad_field("tolerance_mm", "tolerance_mm must be > 0");
+    req.tolerance = *t * 1e-3;
+  }
+  if (auto d = number_field(j, "duration")) {
+    if (!(*d > 0)) bad_field("duration", "duration must be > 0 s");
+    req.duration = *d;
+  }
+  if (auto ts = number_field(j, "time_scale")) {
+    if (!(*ts >= 1.0)) bad_field("time_scale", "time_scale must be >= 1");
+    req.time_scale = *ts;
+  }
+  req.svg_origin = point_field(j, "svg_origin");
+  if (auto s = number_field(j, "svg_scale")) {
+    if (!(*s > 0)) bad_field("svg_scale", "svg_scale must be > 0");
+    req.svg_scale = *s;
+  }
+  req.from = point_field(j, "from");
+  req.to = point_field(j, "to");
+  if (auto p = string_field(j, "path_id")) {
+    if (!RunStore::plausible_id(*p)) throw Error(ErrorKind::NotFound, "path_id", "no path " + *p);
+    const auto stored = store.path(*p);
+    if (!stored) throw Error(ErrorKind::NotFound, "path_id", "no path " + *p);
+    path_id = *p;
+    req.svg = stored->svg;
+    req.svg_name = stored->name;
+    if (auto c = string_field(j, "candidate")) {
+      candidate = *c;
+      req.path_id = *c;
+    }
+  } else if (j.contains("candidate")) {
+    bad_field("candidate", "candidate needs path_id");
+  }
+  validate_plan_request(req);
+  return req;
+}
+
+json plan_result_json(const planner::PlannedTrajectory& planned, const Scene& scene, bool drawn) {
+  const planner::TrajectoryReport& r = planned.report;
+  json summary{{"text", plan_summary(planned, drawn)},
+               {"duration", r.duration},
+               {"waypoints", r.waypoints},
+               {"samples", r.samples},
+               {"dt", planned.trajectory.dt},
+               {"path_length", r.path_length},
+               {"max_path_deviation", r.max_path_deviation},
+               {"qd_ratio", vec2_json(r.qd_ratio)},
+               {"qdd_ratio", vec2_json(r.qdd_ratio)},
+               {"u_ratio", vec2_json(r.u_ratio)},
+               {"min_manipulability", r.min_manipulability},
+               {"samples_over_current_limit", r.samples_over_current_limit}};
+  json tool = json::array();
+  json t = json::array(), q1 = json::array(), q2 = json::array(), qd1 = json::array(),
+       qd2 = json::array(), u1 = json::array(), u2 = json::array();
+  for (const TrajectorySample& s : planned.trajectory.samples) {
+    tool.push_back(vec2_json(end_effector(scene.robot, s.q)));
+    t.push_back(s.t);
+    q1.push_back(s.q[0]);
+    q2.push_back(s.q[1]);
+    qd1.push_back(s.qd[0]);
+    qd2.push_back(s.qd[1]);
+    u1.push_back(s.u_ff[0]);
+    u2.push_back(s.u_ff[1]);
+  }
+  return json{{"summary", summary},
+              {"tool_path", tool},
+              {"trajectory",
+               {{"t", t}, {"q1", q1}, {"q2", q2}, {"qd1", qd1}, {"qd2", qd2}, {"u1_ff", u1},
+                {"u2_ff", u2}}}};
+}
+
+json error_json(const std::exception& e) {
+  if (const auto* err = dynamic_cast<const Error*>(&e)) {
+    return json{{"error", err->what()}, {"kind", to_string(err->kind())}, {"field", err->field()}};
+  }
+  if (dynamic_cast<const ConfigError*>(&e) != nullptr) {
+    return json{{"error", e.what()}, {"kind", "invalid_input"}, {"field", ""}};
+  }
+  return json{{"error", e.what()}, {"kind", "invalid_request"}, {"field", ""}};
+}
+
+}  // namespace
+
+void Operator::Impl::run_plan(const PlanJob& job) {
+  auto progress = [&](const char* status, double p, const json* error) {
+    {
+      std::lock_guard<std::mutex> lock(plans_mutex);
+      plan_progress[job.id] = p;
+    }
+    json ev{{"id", job.id}, {"status", status}, {"progress", p}};
+    if (error != nullptr) ev["error"] = *error;
+    hub.publish("plan", ev.dump());
+  };
+  store.update_plan(job.id, "running", "", "");
+  progress("running", 0.0, nullptr);
+  try {
+    std::string path_id, candidate;
+    const PlanRequest req = plan_request_from(job.request, store, path_id, candidate);
+    const planner::PlannedTrajectory planned = ::armop::plan(scene, req);
+    const json result = plan_result_json(planned, scene, req.svg.has_value());
+    store.update_plan(job.id, "done", result.dump(),
+                      to_trajectory_csv(planned.trajectory, scene.robot));
+    progress("done", 1.0, nullptr);
+  } catch (const std::exception& e) {
+    const json err = error_json(e);
+    store.update_plan(job.id, "failed", json{{"error", err}}.dump(), "");
+    progress("failed", 1.0, &err);
+  }
+}
+
+// --- runs ----------------------------------------------------------------------------------------
+
+std::unique_ptr<ActiveRun> Operator::Impl::prepare_run(const json& j) {
+  only_keys(j, {"plan_id", "controller", "prediction", "feedback", "dt", "horizon"});
+  const auto plan_id = string_field(j, "plan_id");
+  if (!plan_id) bad_field("plan_id", "plan_id is required");
+  if (!RunStore::plausible_id(*plan_id)) {
+    throw Error(ErrorKind::NotFound, "plan_id", "no plan " + *plan_id);
+  }
+  const auto plan = store.plan(*plan_id);
+  if (!plan) throw Error(ErrorKind::NotFound, "plan_id", "no plan " + *plan_id);
+  if (plan->status != "done") {
+    throw Error(ErrorKind::Conflict, "plan_id",
+                "plan " + *plan_id + " is " + plan->status + ", not done: it cannot be run");
+  }
+  ControllerChoice choice;
+  choice.controller = string_field(j, "controller");
+  if (choice.controller && *choice.controller != "mpc" && *choice.controller != "pid" &&
+      *choice.controller != "ff") {
+    bad_field("controller", "controller must be mpc, pid or ff");
+  }
+  if (auto p = string_field(j, "prediction")) {
+    if (*p == "frozen") {
+      choice.prediction = control::Prediction::Frozen;
+    } else if (*p == "varying" || *p == "time_varying") {
+      choice.prediction = control::Prediction::TimeVarying;
+    } else {
+      bad_field("prediction", "prediction must be frozen or varying");
+    }
+  }
+  if (auto f = string_field(j, "feedback")) {
+    if (*f != "encoder") {
+      bad_field("feedback", "feedback '" + *f + "' is not available in this build (encoder only)");
+    }
+  }
+  if (auto dt = number_field(j, "dt")) {
+    if (!(*dt > 0)) bad_field("dt", "dt must be > 0 s");
+    choice.dt = *dt;
+  }
+  if (j.contains("horizon") && !j["horizon"].is_null()) {
+    if (!j["horizon"].is_number_integer() || j["horizon"].get<int>() < 1 ||
+        j["horizon"].get<int>() > control::MpcConfig::kMaxHorizon) {
+      bad_field("horizon", "horizon must be an integer 1..200");
+    }
+    choice.horizon = j["horizon"].get<int>();
+  }
+  const std::string kind = choice.controller.value_or(scene.control.controller);
+  if (kind != "mpc" && (choice.prediction || choice.horizon)) {
+    bad_field(choice.prediction ? "prediction" : "horizon",
+              "prediction and horizon apply to the mpc controller only");
+  }
+
+  auto run = std::make_unique<ActiveRun>();
+  run->plan_id = *plan_id;
+  Trajectory planned;
+  try {
+    planned = parse_trajectory_csv(plan->trajectory_csv, "plan " + *plan_id);
+  } catch (const std::exception& e) {
+    throw Error(ErrorKind::Io, "plan_id", std::string("the stored plan is unreadable: ") + e.what());
+  }
+  Trajectory traj = trajectory_for_run(scene, planned, choice);
+  run->dt = traj.dt;
+
+  // Where the arm is now decides whether an approach move comes first. The arm holds still
+  // between runs, so the state read here is where the run will start.
+  const StateSnapshot::Values v = snapshot.read();
+  const Vec2 q_now(v[StateSnapshot::Q1], v[StateSnapshot::Q2]);
+  const Vec2 q_start = traj.samples.front().q;
+  constexpr double kAtStart = 2e-3;  // [rad]: within this the trajectory starts where the arm is
+  if ((q_now - q_start).cwiseAbs().maxCoeff() > kAtStart) {
+    if (!within_joint_limits(scene.robot, q_now)) {
+      throw Error(ErrorKind::Conflict, "",
+                  "the arm is outside its joint limits; it cannot approach the plan's start");
+    }
+    planner::TimingOptions timing;
+    timing.dt = traj.dt;
+    planner::PlannedTrajectory approach =
+        planner::plan_joint_waypoints(scene.robot, {q_now, q_start}, timing);
+    BuiltController c = make_controller(scene, approach.trajectory, choice);
+    run->program.segments.push_back(control::RunSegment::owning(
+        control::RunPhase::Approach, std::move(approach.trajectory), std::move(c.controller)));
+  }
+  BuiltController main = make_controller(scene, traj, choice);
+  run->settings = json{{"controller", main.description},
+                       {"kind", kind},
+                       {"dt", traj.dt},
+                       {"feedback", "encoder"},
+                       {"approach", !run->program.segments.empty()}};
+  if (choice.prediction) run->settings["prediction"] = control::to_string(*choice.prediction);
+  if (choice.horizon) run->settings["horizon"] = *choice.horizon;
+  if (!main.warnings.empty()) run->settings["warnings"] = main.warnings;
+  run->program.segments.push_back(control::RunSegment::owning(
+      control::RunPhase::Trajectory, std::move(traj), std::move(main.controller)));
+  run->total_samples = run->program.total_samples();
+  run->duration = static_cast<double>(run->total_samples) * run->dt;
+  return run;
+}
+
+json Operator::Impl::status_doc() const {
+  const StateSnapshot::Values v = snapshot.read();
+  const Vec2 q(v[StateSnapshot::Q1], v[StateSnapshot::Q2]);
+  const Mode m = static_cast<Mode>(static_cast<int>(v[StateSnapshot::MODE]));
+  json robot_doc{{"mode", to_string(m)},
+                 {"t", v[StateSnapshot::T]},
+                 {"q", vec2_json(q)},
+                 {"qd", json::array({v[StateSnapshot::QD1], v[StateSnapshot::QD2]})},
+                 {"u", json::array({v[StateSnapshot::U1], v[StateSnapshot::U2]})},
+                 {"tool", vec2_json(end_effector(scene.robot, q))},
+                 {"q_true", json::array({v[StateSnapshot::QT1], v[StateSnapshot::QT2]})}};
+  json run_doc = nullptr;
+  std::string reason;
+  {
+    std::lock_guard<std::mutex> lock(const_cast<std::mutex&>(runs_mutex));
+    reason = last_stop_reason;
+    if (current) {
+      const double k = v[StateSnapshot::RUN_K];
+      const double total = static_cast<double>(std::max<std::size_t>(current->total_samples, 1));
+      run_doc = json{{"id", current->id},
+                     {"plan_id", current->plan_id},
+                     {"phase", v[StateSnapshot::PHASE] == 0.0 ? "approach" : "trajectory"},
+                     {"k", static_cast<std::uint64_t>(k)},
+                     {"samples", current->total_samples},
+                     {"progress", std::min(1.0, k / total)},
+                     {"elapsed", k * current->dt},
+                     {"duration", current->duration},
+                     {"e_ee", last_e_live.load(std::memory_order_relaxed)},
+                     {"max_e_ee", max_e_live.load(std::memory_order_relaxed)}};
+    }
+  }
+  const double ticks = v[StateSnapshot::TICKS];
+  json loop_doc{{"period", v[StateSnapshot::PERIOD]},
+                {"ticks", static_cast<std::uint64_t>(ticks)},
+                {"missed_deadlines", static_cast<std::uint64_t>(v[StateSnapshot::MISSED])},
+                {"dropped_samples", static_cast<std::uint64_t>(v[StateSnapshot::DROPPED])},
+                {"lateness", v[StateSnapshot::LATENESS]},
+                {"lateness_max", v[StateSnapshot::MAX_LATENESS]},
+                {"step_time", v[StateSnapshot::STEP]},
+                {"step_time_max", v[StateSnapshot::MAX_STEP]}};
+  json faults = json::array();
+  if (m == Mode::Fault) faults.push_back(reason.empty() ? "the robot reports a fault" : reason);
+  return json{{"server",
+               {{"robot", scene.name},
+                {"scene", scene.path},
+                {"backend", options.backend},
+                {"started_ms", started_ms}}},
+              {"robot", robot_doc},
+              {"run", run_doc},
+              {"loop", loop_doc},
+              {"faults", faults},
+              {"last_stop_reason", reason}};
+}
+
+// --- Operator ----------------------------------------------------------------------------------
+
+Operator::Operator(const OperatorOptions& options) : impl_(std::make_unique<Impl>(options)) {}
+
+Operator::~Operator() { shutdown(); }
+
+void Operator::shutdown() {
+  Impl& s = *impl_;
+  std::lock_guard<std::mutex> lock(s.shutdown_mutex);
+  if (s.shut_down) return;
+  s.shut_down = true;
+  {
+    std::lock_guard<std::mutex> plans_lock(s.plans_mutex);
+    s.stopping.store(true);
+  }
+  s.plans_cv.notify_all();
+  s.quit.store(true, std::memory_order_release);
+  if (s.loop_thread.joinable()) s.loop_thread.join();
+  if (s.writer_thread.joinable()) s.writer_thread.join();
+  if (s.planner_thread.joinable()) s.planner_thread.join();
+  // A run handed over but never started (the loop ended first) is recorded as stopped.
+  if (ActiveRun* p = s.pending.exchange(nullptr)) {
+    s.store.finish_run(p->id, "stopped", "stopped: the server shut down before it started", "{}",
+                       now_ms());
+  }
+  s.hub.close();
+}
+
+const Scene& Operator::scene() const { return impl_->scene; }
+EventHub& Operator::events() { return impl_->hub; }
+nlohmann::json Operator::status() const { return impl_->status_doc(); }
+nlohmann::json Operator::scene_json() const { return impl_->scene_doc; }
+std::string Operator::template_svg() const {
+  return drawing_template_svg(impl_->scene, TemplateRequest{});
+}
+
+nlohmann::json Operator::add_path(std::string_view svg, const std::string& name) {
+  const Scene& sc = impl_->scene;
+  planner::DrawingMapping mapping;
+  mapping.origin = sc.drawing.origin;
+  mapping.scale = sc.drawing.scale;
+  const planner::SvgDocument doc = planner::parse_svg(svg, mapping);
+  json candidates = json::array();
+  int index = 0;
+  for (const planner::DrawnPath& p : doc.paths) {
+    ++index;
+    std::vector<Eigen::Vector2d> pts;
+    double length = 0.0;
+    for (const planner::Subpath& sp : p.subpaths) {
+      const planner::Polyline poly = planner::flatten(sp.segments, 1e-4);
+      length += planner::arc_length(poly);
+      pts.insert(pts.end(), poly.begin(), poly.end());
+    }
+    bool in_reach = !pts.empty();
+    for (const auto& pt : pts) {
+      if (!inverse_kinematics(sc.robot, pt, sc.robot.elbow, 1e-6).ok()) {
+        in_reach = false;
+        break;
+      }
+    }
+    json c{{"id", p.id.empty() ? "#" + std::to_string(index) : p.id},
+           {"label", p.label.empty() ? (p.id.empty() ? p.element : p.id) : p.label},
+           {"element", p.element},
+           {"line", p.line},
+           {"subpaths", p.subpaths.size()},
+           {"length", length},
+           {"in_reach", in_reach},
+           {"points", polyline_json(decimated(pts, 2000))}};
+    if (p.error) c["error"] = *p.error;
+    candidates.push_back(std::move(c));
+  }
+  if (candidates.empty()) {
+    throw Error(ErrorKind::InvalidInput, "svg",
+                "the drawing holds no visible path (draw one path, e.g. in the template's layer "
+                "\"draw here\")");
+  }
+  const std::string stored_name = name.empty() ? "drawing.svg" : name;
+  json info{{"candidates", candidates}};
+  const std::string id = impl_->store.insert_path(stored_name, std::string(svg), info.dump());
+  impl_->hub.publish("path", json{{"id", id}, {"event", "created"}}.dump());
+  return path(id);
+}
+
+nlohmann::json Operator::paths() const {
+  json a = json::array();
+  for (const StoredPath& p : impl_->store.paths()) {
+    const json info = json::parse(p.info_json, nullptr, false);
+    a.push_back(json{{"id", p.id},
+                     {"name", p.name},
+                     {"created_ms", p.created_ms},
+                     {"candidates", info.is_object() ? info["candidates"].size() : 0}});
+  }
+  return a;
+}
+
+nlohmann::json Operator::path(const std::string& id) const {
+  const auto p = RunStore::plausible_id(id) ? impl_->store.path(id) : std::nullopt;
+  if (!p) throw Error(ErrorKind::NotFound, "id", "no path " + id);
+  json info = json::parse(p->info_json, nullptr, false);
+  json out{{"id", p->id}, {"name", p->name}, {"created_ms", p->created_ms}};
+  out["candidates"] = info.is_object() ? info["candidates"] : json::array();
+  return out;
+}
+
+void Operator::delete_path(const std::string& id) {
+  if (!RunStore::plausible_id(id) || !impl_->store.delete_path(id)) {
+    throw Error(ErrorKind::NotFound, "id", "no path " + id);
+  }
+  impl_->hub.publish("path", json{{"id", id}, {"event", "deleted"}}.dump());
+}
+
+std::string Operator::submit_plan(const nlohmann::json& request) {
+  Impl& s = *impl_;
+  std::string path_id, candidate;
+  (void)plan_request_from(request, s.store, path_id, candidate);  // 400/404 before queueing
+  const std::string id = s.store.insert_plan(path_id, request.dump());
+  {
+    std::lock_guard<std::mutex> lock(s.plans_mutex);
+    s.plan_queue.push_back({id, request});
+    s.plan_progress[id] = 0.0;
+  }
+  s.plans_cv.notify_one();
+  s.hub.publish("plan", json{{"id", id}, {"status", "queued"}, {"progress", 0.0}}.dump());
+  return id;
+}
+
+nlohmann::json Operator::plans() const {
+  json a = json::array();
+  for (const StoredPlan& p : impl_->store.plans()) {
+    a.push_back(json{{"id", p.id},
+                     {"path_id", p.path_id},
+                     {"status", p.status},
+                     {"created_ms", p.created_ms}});
+  }
+  return a;
+}
+
+nlohmann::json Operator::plan(const std::string& id) const {
+  const auto p = RunStore::plausible_id(id) ? impl_->store.plan(id) : std::nullopt;
+  if (!p) throw Error(ErrorKind::NotFound, "id", "no plan " + id);
+  json out{{"id", p->id},
+           {"path_id", p->path_id},
+           {"status", p->status},
+           {"created_ms", p->created_ms}};
+  out["request"] = json::parse(p->request_json, nullptr, false);
+  {
+    std::lock_guard<std::mutex> lock(impl_->plans_mutex);
+    const auto it = impl_->plan_progress.find(id);
+    out["progress"] = p->status == "done" || p->status == "failed"
+                          ? 1.0
+                          : (it != impl_->plan_progress.end() ? it->second : 0.0);
+  }
+  if (!p->result_json.empty()) {
+    json result = json::parse(p->result_json, nullptr, false);
+    if (result.is_object()) {
+      for (auto& [k, v] : result.items()) out[k] = v;
+    }
+  }
+  return out;
+}
+
+std::string Operator::plan_csv(const std::string& id) const {
+  const auto p = RunStore::plausible_id(id) ? impl_->store.plan(id) : std::nullopt;
+  if (!p) throw Error(ErrorKind::NotFound, "id", "no plan " + id);
+  if (p->status != "done") {
+    throw Error(ErrorKind::Conflict, "id", "plan " + id + " is " + p->status + ", not done");
+  }
+  return p->trajectory_csv;
+}
+
+void Operator::cancel_plan(const std::string& id) {
+  Impl& s = *impl_;
+  const auto p = RunStore::plausible_id(id) ? s.store.plan(id) : std::nullopt;
+  if (!p) throw Error(ErrorKind::NotFound, "id", "no plan " + id);
+  std::lock_guard<std::mutex> lock(s.plans_mutex);
+  const auto it = std::find_if(s.plan_queue.begin(), s.plan_queue.end(),
+                               [&](const PlanJob& j) { return j.id == id; });
+  if (it == s.plan_queue.end()) {
+    throw Error(ErrorKind::Conflict, "id",
+                "plan " + id + " is " + p->status + ": only a queued plan can be cancelled");
+  }
+  s.plan_queue.erase(it);
+  s.store.update_plan(id, "cancelled", "", "");
+  s.hub.publish("plan", json{{"id", id}, {"status", "cancelled"}, {"progress", 1.0}}.dump());
+}
+
+void Operator::delete_plan(const std::string& id) {
+  const auto p = RunStore::plausible_id(id) ? impl_->store.plan(id) : std::nullopt;
+  if (!p) throw Error(ErrorKind::NotFound, "id", "no plan " + id);
+  if (p->status == "queued" || p->status == "running") {
+    throw Error(ErrorKind::Conflict, "id", "plan " + id + " is " + p->status);
+  }
+  impl_->store.delete_plan(id);
+}
+
+std::string Operator::start_run(const nlohmann::json& request) {
+  Impl& s = *impl_;
+  std::lock_guard<std::mutex> start_lock(s.shutdown_mutex);  // one start at a time, not during
+  if (s.shut_down) throw Error(ErrorKind::Conflict, "", "the server is shutting down");
+  {
+    std::lock_guard<std::mutex> lock(s.runs_mutex);
+    if (s.current) {
+      throw Error(ErrorKind::Conflict, "", "run " + s.current->id + " is active; stop it first");
+    }
+  }
+  if (s.fault.load()) {
+    throw Error(ErrorKind::Conflict, "",
+                "the robot reports a fault; clear it (POST /api/robot/clear-fault) first");
+  }
+  std::unique_ptr<ActiveRun> run = s.prepare_run(request);
+  run->started_ms = now_ms();
+  run->id = s.store.insert_run(run->plan_id, run->settings.dump(), run->started_ms);
+  const std::string id = run->id;
+  ActiveRun* handed = run.get();
+  {
+    std::lock_guard<std::mutex> lock(s.runs_mutex);
+    s.current = std::move(run);
+  }
+  s.pending.store(handed, std::memory_order_release);
+  s.hub.publish("run", json{{"id", id}, {"event", "started"}, {"plan_id", handed->plan_id},
+                            {"settings", handed->settings}, {"samples", handed->total_samples},
+                            {"dt", handed->dt}}
+                           .dump());
+  return id;
+}
+
+bool Operator::stop_run(const std::string& id) {
+  Impl& s = *impl_;
+  if (!RunStore::plausible_id(id) || !s.store.run(id)) {
+    throw Error(ErrorKind::NotFound, "id", "no run " + id);
+  }
+  std::lock_guard<std::mutex> lock(s.runs_mutex);
+  if (!s.current || s.current->id != id) return false;
+  s.current->stop.request_stop();
+  return true;
+}
+
+bool Operator::stop_all() {
+  Impl& s = *impl_;
+  std::lock_guard<std::mutex> lock(s.runs_mutex);
+  if (!s.current) return false;
+  s.current->stop.request_stop();
+  return true;
+}
+
+namespace {
+json run_json(const StoredRun& r) {
+  json out{{"id", r.id},         {"plan_id", r.plan_id},         {"started_ms", r.started_ms},
+           {"ended_ms", r.ended_ms}, {"outcome", r.outcome}, {"stop_reason", r.stop_reason},
+           {"samples", r.samples}};
+  out["settings"] = json::parse(r.settings_json, nullptr, false);
+  const json m = json::parse(r.metrics_json.empty() ? "{}" : r.metrics_json, nullptr, false);
+  out["metrics"] = m.is_discarded() ? json::object() : m;
+  return out;
+}
+}  // namespace
+
+nlohmann::json Operator::runs() const {
+  json a = json::array();
+  for (const StoredRun& r : impl_->store.runs()) a.push_back(run_json(r));
+  return a;
+}
+
+nlohmann::json Operator::run(const std::string& id) const {
+  const auto r = RunStore::plausible_id(id) ? impl_->store.run(id) : std::nullopt;
+  if (!r) throw Error(ErrorKind::NotFound, "id", "no run " + id);
+  return run_json(*r);
+}
+
+nlohmann::json Operator::run_samples(const std::string& id, std::uint32_t from,
+                                     std::size_t limit) const {
+  if (!RunStore::plausible_id(id) || !impl_->store.run(id)) {
+    throw Error(ErrorKind::NotFound, "id", "no run " + id);
+  }
+  return samples_json(id, from, impl_->store.samples(id, from, limit));
+}
+
+std::string Operator::run_csv(const std::string& id) const {
+  if (!RunStore::plausible_id(id) || !impl_->store.run(id)) {
+    throw Error(ErrorKind::NotFound, "id", "no run " + id);
+  }
+  return control::to_run_log_csv(impl_->store.samples(id));
+}
+
+std::string Operator::run_mcap(const std::string& id) const {
+  const auto r = RunStore::plausible_id(id) ? impl_->store.run(id) : std::nullopt;
+  if (!r) throw Error(ErrorKind::NotFound, "id", "no run " + id);
+  McapRunInfo info;
+  info.run_id = id;
+  info.start_time_ns = static_cast<std::uint64_t>(r->started_ms) * 1000000ull;
+  const json settings = json::parse(r->settings_json, nullptr, false);
+  info.dt = settings.is_object() && settings.contains("dt") ? settings["dt"].get<double>()
+                                                            : impl_->scene.control.dt;
+  info.metadata = {{"plan_id", r->plan_id},
+                   {"outcome", r->outcome},
+                   {"stop_reason", r->stop_reason},
+                   {"scene", impl_->scene.name},
+                   {"settings", r->settings_json},
+                   {"metrics", r->metrics_json}};
+  return run_log_mcap(impl_->store.samples(id), info);
+}
+
+void Operator::delete_run(const std::string& id) {
+  Impl& s = *impl_;
+  if (!RunStore::plausible_id(id) || !s.store.run(id)) {
+    throw Error(ErrorKind::NotFound, "id", "no run " + id);
+  }
+  {
+    std::lock_guard<std::mutex> lock(s.runs_mutex);
+    if (s.current && s.current->id == id) {
+      throw Error(ErrorKind::Conflict, "id", "run " + id + " is active; stop it first");
+    }
+  }
+  s.store.delete_run(id);
+}
+
+void Operator::clear_fault() {
+  Impl& s = *impl_;
+  if (!s.fault.load()) return;
+  s.clear_fault_request.store(true, std::memory_order_release);
+  for (int i = 0; i < 100 && s.clear_fault_request.load(); ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  if (s.fault.load()) throw Error(ErrorKind::Conflict, "", "the robot did not clear its fault");
+}
+
+std::string Operator::status_line() const {
+  const json st = impl_->status_doc();
+  char buf[512];
+  const json& r = st["robot"];
+  const json& l = st["loop"];
+  int n = std::snprintf(buf, sizeof buf, "robot %-7s q=[%+.3f %+.3f] rad u=[%+.2f %+.2f] A",
+                        r["mode"].get<std::string>().c_str(), r["q"][0].get<double>(),
+                        r["q"][1].get<double>(), r["u"][0].get<double>(),
+                        r["u"][1].get<double>());
+  if (!st["run"].is_null()) {
+    const json& run = st["run"];
+    n += std::snprintf(buf + n, sizeof buf - n, " | run %s %s %3.0f%% max e %.2f mm",
+                       run["id"].get<std::string>().c_str(),
+                       run["phase"].get<std::string>().c_str(),
+                       run["progress"].get<double>() * 100.0, run["max_e_ee"].get<double>() * 1e3);
+  } else {
+    n += std::snprintf(buf + n, sizeof buf - n, " | no run");
+  }
+  n += std::snprintf(buf + n, sizeof buf - n, " | loop %.0f Hz late %.2f ms (max %.2f) missed %llu",
+                     1.0 / l["period"].get<double>(), l["lateness"].get<double>() * 1e3,
+                     l["lateness_max"].get<double>() * 1e3,
+                     static_cast<unsigned long long>(l["missed_deadlines"].get<std::uint64_t>()));
+  if (!st["faults"].empty()) {
+    std::snprintf(buf + n, sizeof buf - n, " | FAULT: %s",
+                  st["faults"][0].get<std::string>().c_str());
+  }
+  return buf;
+}
+
+}  // namespace armop
