@@ -1,0 +1,161 @@
+// armop serve: the operator server. Builds the Operator (robot, loop, store), loads or creates
+// the access tokens, serves the HTTP API and the browser UI, and shows a live status line until
+// SIGINT/SIGTERM, which bring a moving robot to a safe stop before the process exits 0.
+#include <pthread.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <csignal>
+#include <cstdio>
+#include <ctime>
+#include <memory>
+#include <string>
+
+#include "armop/model/error.hpp"
+#include "armop/server/http_server.hpp"
+#include "armop/server/operator.hpp"
+#include "armop/server/tokens.hpp"
+#include "cli_commands.hpp"
+
+namespace armop::cli {
+namespace {
+
+struct ServeArgs {
+  std::string scene = default_scene_path();
+  std::string bind = "127.0.0.1";
+  int port = 8080;
+  std::string data = "./armop-data";
+  int max_upload_mb = 16;
+};
+
+const FlagNames kServeFlags = {{"scene", "--scene"}, {"bind", "--bind"},
+                               {"port", "--port"},   {"data_dir", "--data"},
+                               {"data", "--data"},   {"max_upload_bytes", "--max-upload-mb"}};
+
+/// The host part of a URL for the bound address: brackets for IPv6; the wildcard addresses are
+/// not an address a browser can open, loopback is.
+std::string url_host(const std::string& bind) {
+  if (bind == "0.0.0.0" || bind.empty()) return "127.0.0.1";
+  if (bind == "::" || bind == "[::]") return "[::1]";
+  if (bind.find(':') != std::string::npos && bind.front() != '[') return "[" + bind + "]";
+  return bind;
+}
+
+/// Blocks SIGINT and SIGTERM in this thread and, because threads inherit the mask, in every
+/// thread started after it (the loop, the writer, the HTTP pool), so that they are only ever
+/// taken by sigtimedwait() below: no work happens in a signal handler.
+sigset_t block_stop_signals() {
+  sigset_t set;
+  sigemptyset(&set);
+  sigaddset(&set, SIGINT);
+  sigaddset(&set, SIGTERM);
+  pthread_sigmask(SIG_BLOCK, &set, nullptr);
+  // A stream client that goes away must cost a failed write, not the process.
+  std::signal(SIGPIPE, SIG_IGN);
+  return set;
+}
+
+/// Waits up to `seconds` for SIGINT/SIGTERM; the signal number, or 0 on timeout.
+int wait_for_stop_signal(const sigset_t& set, double seconds) {
+  timespec timeout{};
+  timeout.tv_sec = static_cast<time_t>(seconds);
+  timeout.tv_nsec = static_cast<long>((seconds - static_cast<double>(timeout.tv_sec)) * 1e9);
+  while (true) {
+    const int sig = sigtimedwait(&set, nullptr, &timeout);
+    if (sig > 0) return sig;
+    if (errno == EAGAIN) return 0;
+    // EINTR: another signal (e.g. SIGWINCH) interrupted the wait; waiting again is good enough
+    // for a status line.
+  }
+}
+
+int run_serve(const ServeArgs& a) {
+  return run_reporting_failures("serve", kServeFlags, [&a] {
+    if (a.port < 0 || a.port > 65535) {
+      throw Error(ErrorKind::InvalidRequest, "port",
+                  "must be 0..65535 (0: any free port), got " + std::to_string(a.port));
+    }
+    if (a.max_upload_mb < 1 || a.max_upload_mb > 1024) {
+      throw Error(ErrorKind::InvalidRequest, "max_upload_bytes",
+                  "must be 1..1024 (MiB), got " + std::to_string(a.max_upload_mb));
+    }
+    const sigset_t stop_signals = block_stop_signals();
+
+    // Tokens first: they create the data directory with owner-only permissions.
+    const AccessTokens tokens = load_or_create_tokens(a.data);
+    OperatorOptions op_options;
+    op_options.scene_path = a.scene;
+    op_options.data_dir = a.data;
+    Operator op(op_options);
+
+    HttpOptions http_options;
+    http_options.bind = a.bind;
+    http_options.port = a.port;
+    http_options.max_upload_bytes = static_cast<std::size_t>(a.max_upload_mb) << 20;
+    HttpServer http(op, tokens, http_options);
+    const int port = http.start();
+
+    const std::string base = "http://" + url_host(a.bind) + ":" + std::to_string(port) + "/";
+    std::printf("armop serve: operator URL %s?token=%s\n", base.c_str(),
+                tokens.operator_token.c_str());
+    std::printf("armop serve: viewer URL %s?token=%s\n", base.c_str(), tokens.viewer_token.c_str());
+    std::printf("armop serve: viewer token %s (watch and stop only)\n",
+                tokens.viewer_token.c_str());
+    std::printf("armop serve: listening on %s port %d; Ctrl-C stops the robot and the server\n",
+                a.bind.c_str(), port);
+    std::fflush(stdout);
+    if (!is_loopback_address(a.bind)) {
+      std::fprintf(stderr,
+                   "armop serve: warning: %s is reachable from other machines; the traffic, "
+                   "tokens included, is unencrypted HTTP. Bind to 127.0.0.1 and tunnel (ssh -L) "
+                   "unless this network is trusted.\n",
+                   a.bind.c_str());
+    }
+
+    // On a terminal the line redraws in place; into a pipe or file a plain line every few
+    // seconds keeps logs readable and tells a reader that the server is alive.
+    const bool tty = isatty(STDOUT_FILENO) == 1;
+    const double period = tty ? 0.5 : 5.0;
+    int sig = 0;
+    while ((sig = wait_for_stop_signal(stop_signals, period)) == 0) {
+      const std::string line = op.status_line();
+      if (tty) {
+        std::printf("\r\033[K%s", line.c_str());
+      } else {
+        std::printf("armop serve: %s\n", line.c_str());
+      }
+      std::fflush(stdout);
+    }
+
+    std::printf("%sarmop serve: %s, stopping the robot and the server\n", tty ? "\r\033[K" : "",
+                sig == SIGINT ? "interrupted" : "terminated");
+    std::fflush(stdout);
+    // Requests first, so that nothing new starts while the robot is brought to a stop.
+    http.stop();
+    op.shutdown();
+    std::printf("armop serve: stopped\n");
+    std::fflush(stdout);
+    return 0;
+  });
+}
+
+}  // namespace
+
+void register_serve(CLI::App& app, CommandList& commands) {
+  auto* sub = app.add_subcommand(
+      "serve", "Run the operator server: HTTP API, live stream and browser UI for the robot");
+  auto args = std::make_shared<ServeArgs>();
+  sub->add_option("--scene", args->scene, "Scene file (YAML)")->capture_default_str();
+  sub->add_option("--bind", args->bind, "Address to listen on (loopback by default)")
+      ->capture_default_str();
+  sub->add_option("--port", args->port, "TCP port (0: any free port, printed)")
+      ->capture_default_str();
+  sub->add_option("--data", args->data,
+                  "Directory for the tokens, the run history and uploaded drawings")
+      ->capture_default_str();
+  sub->add_option("--max-upload-mb", args->max_upload_mb, "Largest accepted upload [MiB]")
+      ->capture_default_str();
+  commands.add(sub, [args] { return run_serve(*args); });
+}
+
+}  // namespace armop::cli
