@@ -11,10 +11,14 @@ namespace armop::control {
 
 const char* to_string(LoopStatus s) {
   switch (s) {
-    case LoopStatus::Running: return "running";
-    case LoopStatus::Completed: return "completed";
-    case LoopStatus::Stopped: return "stopped";
-    case LoopStatus::Faulted: return "faulted";
+    case LoopStatus::Running:
+      return "running";
+    case LoopStatus::Completed:
+      return "completed";
+    case LoopStatus::Stopped:
+      return "stopped";
+    case LoopStatus::Faulted:
+      return "faulted";
   }
   return "?";
 }
@@ -59,8 +63,7 @@ double SimulatedClock::wait_for_tick(std::uint64_t k) {
 }
 
 double SimulatedClock::now() const {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch())
-      .count();
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
 }
 
 WallClock::WallClock(double period) : LoopClock(period), start_(std::chrono::steady_clock::now()) {}
@@ -141,7 +144,8 @@ LoopStatus LoopRunner::tick(Controller* idle, const std::stop_token& stop) {
     }
     return LoopStatus::Running;
   }
-  if (!read_ok) return end_program(LoopStatus::Faulted, "robot fault while reading the state", true);
+  if (!read_ok)
+    return end_program(LoopStatus::Faulted, "robot fault while reading the state", true);
 
   RunSegment& seg = program_->segments[segment_];
   if (!segment_started_) {

@@ -57,8 +57,7 @@ class QpDumpRing final : public control::QpObserver {
   }
 
  public:
-  QpDumpRing(Eigen::Index n, Eigen::Index m, std::size_t capacity)
-      : ring_(capacity, sized(n, m)) {}
+  QpDumpRing(Eigen::Index n, Eigen::Index m, std::size_t capacity) : ring_(capacity, sized(n, m)) {}
   // Simulated time has no deadline: when the writer falls behind, the loop waits for it rather
   // than lose a QP of the dump.
   void on_qp(const control::CondensedQp& qp) override {
@@ -107,27 +106,6 @@ class WaitingRingSink final : public control::SampleSink {
   control::SpscRing<control::RunLogRow>& ring_;
 };
 
-// A trajectory from a file is operator input: refuse what the robot must never be asked to do.
-void check_trajectory_against_limits(const RobotParams& p, const Trajectory& traj) {
-  constexpr double kSlack = 1e-6;  // CSV round-off
-  for (std::size_t k = 0; k < traj.samples.size(); ++k) {
-    const TrajectorySample& s = traj.samples[k];
-    const char* what = nullptr;
-    if ((s.q.array() < p.q_min.array() - kSlack).any() ||
-        (s.q.array() > p.q_max.array() + kSlack).any()) {
-      what = "leaves the joint position limits";
-    } else if ((s.qd.cwiseAbs().array() > p.qd_max.array() * (1 + kSlack)).any()) {
-      what = "exceeds the joint velocity limits";
-    }
-    if (what != nullptr) {
-      char buf[200];
-      std::snprintf(buf, sizeof buf, "trajectory row %zu (t = %.3f s) %s of the scene's robot",
-                    k + 2, s.t, what);
-      throw std::runtime_error(buf);
-    }
-  }
-}
-
 }  // namespace
 
 std::string qp_to_json(const control::CondensedQp& qp) {
@@ -149,26 +127,42 @@ std::string qp_to_json(const control::CondensedQp& qp) {
 
 void validate_controller_choice(const ControllerChoice& req, const std::string& kind) {
   if (req.feedback != "encoder") {
-    throw std::invalid_argument("--feedback " + req.feedback +
-                                ": only encoder feedback is available in this build (camera "
-                                "feedback arrives with the vision module)");
+    throw Error(ErrorKind::InvalidRequest, "feedback",
+                "feedback '" + req.feedback +
+                    "' is not available in this build: only encoder feedback (camera feedback "
+                    "arrives with the vision module)");
   }
   if (kind != "mpc" && kind != "ff" && kind != "pid") {
-    throw std::invalid_argument("--controller must be mpc, ff or pid, got '" + kind + "'");
+    throw Error(ErrorKind::InvalidRequest, "controller",
+                "the controller must be mpc, ff or pid, got '" + kind + "'");
   }
-  if (kind != "mpc" && (req.prediction || req.horizon || req.dump_qp_path || req.paper_mpc ||
-                        req.printed_cost_indexing)) {
-    throw std::invalid_argument(
-        "--prediction, --horizon, --cost-indexing, --paper and --dump-qp apply to --controller mpc "
-        "only");
+  const char* mpc_only = req.prediction              ? "prediction"
+                         : req.horizon               ? "horizon"
+                         : req.printed_cost_indexing ? "cost_indexing"
+                         : req.paper_mpc             ? "paper"
+                         : req.dump_qp_path          ? "dump_qp"
+                                                     : nullptr;
+  if (kind != "mpc" && mpc_only != nullptr) {
+    throw Error(ErrorKind::InvalidRequest, mpc_only,
+                "the prediction, horizon, cost indexing, paper settings and QP dump apply to the "
+                "mpc controller only");
   }
 }
 
 Trajectory trajectory_for_run(const Scene& scene, const Trajectory& planned,
                               const ControllerChoice& req) {
   const double dt = req.dt.value_or(scene.control.dt);
-  Trajectory traj = resample_to_period(planned, dt);
-  check_trajectory_against_limits(scene.robot, traj);
+  Trajectory traj;
+  try {
+    traj = resample_to_period(planned, dt);
+  } catch (const Error& e) {
+    // Without an explicit period the scene's is used: then it is the trajectory that does not fit
+    // (planned at another period), not the request.
+    if (req.dt) throw;
+    throw Error(ErrorKind::InvalidInput, "trajectory",
+                std::string(e.what()) + " (the scene's controller period)");
+  }
+  check_trajectory_limits(scene.robot, traj);
   return traj;
 }
 
@@ -231,8 +225,8 @@ SimulationResult simulate(const Scene& scene, const Trajectory& planned,
                                 req.ideal_plant ? control::PlantConfig::ideal() : scene.plant);
   control::place_at_start(robot, traj);
   control::RunProgram program;
-  program.segments.push_back(control::RunSegment::owning(control::RunPhase::Trajectory, traj,
-                                                         std::move(controller)));
+  program.segments.push_back(
+      control::RunSegment::owning(control::RunPhase::Trajectory, traj, std::move(controller)));
 
   // The loop hands rows (and QPs) to a writer thread through rings; the writer keeps the log,
   // the metrics and the QP dump, so nothing on the loop's thread writes or allocates.
@@ -242,7 +236,8 @@ SimulationResult simulate(const Scene& scene, const Trajectory& planned,
   std::ofstream qp_out;
   if (mpc_ptr != nullptr && req.dump_qp_path) {
     qp_out.open(*req.dump_qp_path, std::ios::trunc);
-    if (!qp_out) throw Error(ErrorKind::Io, "dump_qp", *req.dump_qp_path + ": cannot write the QP dump");
+    if (!qp_out)
+      throw Error(ErrorKind::Io, "dump_qp", *req.dump_qp_path + ": cannot write the QP dump");
     qp_ring = std::make_unique<QpDumpRing>(mpc_ptr->qp_variables(), mpc_ptr->qp_constraints(), 64);
     mpc_ptr->set_qp_observer(qp_ring.get());
   }

@@ -126,6 +126,30 @@ TEST(CliSimulate, BadInputGivesAClearErrorAndNoLog) {
   EXPECT_FALSE(fs::exists(log));
 }
 
+// A trajectory planned at another period is a bad input file, not bad usage: with no --dt the
+// scene's period applies and the file does not fit it (exit 1, naming --traj); with --dt it is
+// the flag that does not fit (exit 2).
+TEST(CliSimulate, TrajectoryAtAnotherPeriodIsABadFileUnlessDtWasGiven) {
+  const fs::path dir = test::scratch_dir("sim_period");
+  const std::string traj = (dir / "t15.csv").string(), log = (dir / "log.csv").string();
+  ASSERT_EQ(run_armop("plan " + kScene +
+                          " --from 0.6,0.2 --to 0.0,1.0636 --duration 10 --dt 0.015 "
+                          "--out " +
+                          traj,
+                      dir)
+                .exit_code,
+            0);
+  const auto no_flag = run_armop("simulate " + kScene + " --traj " + traj + " --out " + log, dir);
+  EXPECT_EQ(no_flag.exit_code, 1) << no_flag.err;
+  EXPECT_NE(no_flag.err.find("--traj: "), std::string::npos) << no_flag.err;
+  EXPECT_NE(no_flag.err.find("0.015"), std::string::npos) << no_flag.err;
+  const auto with_dt =
+      run_armop("simulate " + kScene + " --traj " + traj + " --dt 0.02 --out " + log, dir);
+  EXPECT_EQ(with_dt.exit_code, 2) << with_dt.err;
+  EXPECT_NE(with_dt.err.find("--dt: "), std::string::npos) << with_dt.err;
+  EXPECT_FALSE(fs::exists(log));
+}
+
 TEST(CliSimulate, RunningOffTheScenesTunedPeriodWarns) {
   const fs::path dir = test::scratch_dir("sim_warn");
   const std::string traj = plan_scenario2(dir), log = (dir / "log.csv").string();

@@ -42,8 +42,8 @@
 namespace armop {
 namespace {
 
-using nlohmann::json;
 using control::RunLogRow;
+using nlohmann::json;
 
 std::int64_t now_ms() {
   return std::chrono::duration_cast<std::chrono::milliseconds>(
@@ -131,8 +131,8 @@ json sample_columns() {
   std::size_t start = 0;
   while (start <= header.size()) {
     const std::size_t comma = header.find(',', start);
-    cols.push_back(header.substr(start, comma == std::string::npos ? std::string::npos
-                                                                   : comma - start));
+    cols.push_back(
+        header.substr(start, comma == std::string::npos ? std::string::npos : comma - start));
     if (comma == std::string::npos) break;
     start = comma + 1;
   }
@@ -184,10 +184,14 @@ json samples_json(const std::string& run_id, std::uint32_t from,
 enum class Mode : int { Holding = 0, Running = 1, Braked = 2, Fault = 3 };
 const char* to_string(Mode m) {
   switch (m) {
-    case Mode::Holding: return "holding";
-    case Mode::Running: return "running";
-    case Mode::Braked: return "braked";
-    case Mode::Fault: return "fault";
+    case Mode::Holding:
+      return "holding";
+    case Mode::Running:
+      return "running";
+    case Mode::Braked:
+      return "braked";
+    case Mode::Fault:
+      return "fault";
   }
   return "?";
 }
@@ -197,8 +201,27 @@ const char* to_string(Mode m) {
 class StateSnapshot {
  public:
   enum Field {
-    T, Q1, Q2, QD1, QD2, U1, U2, QT1, QT2, MODE, RUN_K, PHASE, TICKS, MISSED, DROPPED, LATENESS,
-    MAX_LATENESS, STEP, MAX_STEP, PERIOD, kCount
+    T,
+    Q1,
+    Q2,
+    QD1,
+    QD2,
+    U1,
+    U2,
+    QT1,
+    QT2,
+    MODE,
+    RUN_K,
+    PHASE,
+    TICKS,
+    MISSED,
+    DROPPED,
+    LATENESS,
+    MAX_LATENESS,
+    STEP,
+    MAX_STEP,
+    PERIOD,
+    kCount
   };
   struct Values {
     std::array<double, kCount> v{};
@@ -360,8 +383,7 @@ json make_scene_doc(const Scene& s) {
                {{"shoulder", vec2_json(shoulder_position(p))},
                 {"reach_min", reach.inner},
                 {"reach_max", reach.outer},
-                {"bounds",
-                 json::array({box.min()[0], box.min()[1], box.max()[0], box.max()[1]})},
+                {"bounds", json::array({box.min()[0], box.min()[1], box.max()[0], box.max()[1]})},
                 {"reachable", reachable}}},
               {"drawing", drawing},
               {"planning", {{"tolerance", s.planning.tolerance}}},
@@ -450,7 +472,8 @@ void Operator::Impl::loop_main() {
         if (braked) braked = robot.release() != control::RobotStatus::Ok;
         if (braked) {
           fault.store(true, std::memory_order_release);
-          if (!ends.try_push({next, control::LoopStatus::Faulted, "the robot refused to release its brakes", 0})) {
+          if (!ends.try_push({next, control::LoopStatus::Faulted,
+                              "the robot refused to release its brakes", 0})) {
             // The writer drains ends within milliseconds; 16 slots are never all in use.
           }
         } else {
@@ -510,8 +533,7 @@ void Operator::Impl::loop_main() {
   loop_exited.store(true, std::memory_order_release);
 }
 
-void Operator::Impl::flush(ActiveRun* run, std::vector<RunLogRow>& rows,
-                           control::RunMetrics* m) {
+void Operator::Impl::flush(ActiveRun* run, std::vector<RunLogRow>& rows, control::RunMetrics* m) {
   if (rows.empty() || run == nullptr) return;
   try {
     store.append_samples(run->id, rows);
@@ -722,7 +744,12 @@ json plan_result_json(const planner::PlannedTrajectory& planned, const Scene& sc
   return json{{"summary", summary},
               {"tool_path", tool},
               {"trajectory",
-               {{"t", t}, {"q1", q1}, {"q2", q2}, {"qd1", qd1}, {"qd2", qd2}, {"u1_ff", u1},
+               {{"t", t},
+                {"q1", q1},
+                {"q2", q2},
+                {"qd1", qd1},
+                {"qd2", qd2},
+                {"u1_ff", u1},
                 {"u2_ff", u2}}}};
 }
 
@@ -823,7 +850,8 @@ std::unique_ptr<ActiveRun> Operator::Impl::prepare_run(const json& j) {
   try {
     planned = parse_trajectory_csv(plan->trajectory_csv, "plan " + *plan_id);
   } catch (const std::exception& e) {
-    throw Error(ErrorKind::Io, "plan_id", std::string("the stored plan is unreadable: ") + e.what());
+    throw Error(ErrorKind::Io, "plan_id",
+                std::string("the stored plan is unreadable: ") + e.what());
   }
   Trajectory traj = trajectory_for_run(scene, planned, choice);
   run->dt = traj.dt;
@@ -1046,10 +1074,8 @@ std::string Operator::submit_plan(const nlohmann::json& request) {
 nlohmann::json Operator::plans() const {
   json a = json::array();
   for (const StoredPlan& p : impl_->store.plans()) {
-    a.push_back(json{{"id", p.id},
-                     {"path_id", p.path_id},
-                     {"status", p.status},
-                     {"created_ms", p.created_ms}});
+    a.push_back(json{
+        {"id", p.id}, {"path_id", p.path_id}, {"status", p.status}, {"created_ms", p.created_ms}});
   }
   return a;
 }
@@ -1057,10 +1083,8 @@ nlohmann::json Operator::plans() const {
 nlohmann::json Operator::plan(const std::string& id) const {
   const auto p = RunStore::plausible_id(id) ? impl_->store.plan(id) : std::nullopt;
   if (!p) throw Error(ErrorKind::NotFound, "id", "no plan " + id);
-  json out{{"id", p->id},
-           {"path_id", p->path_id},
-           {"status", p->status},
-           {"created_ms", p->created_ms}};
+  json out{
+      {"id", p->id}, {"path_id", p->path_id}, {"status", p->status}, {"created_ms", p->created_ms}};
   out["request"] = json::parse(p->request_json, nullptr, false);
   {
     std::lock_guard<std::mutex> lock(impl_->plans_mutex);
@@ -1136,8 +1160,11 @@ std::string Operator::start_run(const nlohmann::json& request) {
     s.current = std::move(run);
   }
   s.pending.store(handed, std::memory_order_release);
-  s.hub.publish("run", json{{"id", id}, {"event", "started"}, {"plan_id", handed->plan_id},
-                            {"settings", handed->settings}, {"samples", handed->total_samples},
+  s.hub.publish("run", json{{"id", id},
+                            {"event", "started"},
+                            {"plan_id", handed->plan_id},
+                            {"settings", handed->settings},
+                            {"samples", handed->total_samples},
                             {"dt", handed->dt}}
                            .dump());
   return id;
@@ -1164,8 +1191,12 @@ bool Operator::stop_all() {
 
 namespace {
 json run_json(const StoredRun& r) {
-  json out{{"id", r.id},         {"plan_id", r.plan_id},         {"started_ms", r.started_ms},
-           {"ended_ms", r.ended_ms}, {"outcome", r.outcome}, {"stop_reason", r.stop_reason},
+  json out{{"id", r.id},
+           {"plan_id", r.plan_id},
+           {"started_ms", r.started_ms},
+           {"ended_ms", r.ended_ms},
+           {"outcome", r.outcome},
+           {"stop_reason", r.stop_reason},
            {"samples", r.samples}};
   out["settings"] = json::parse(r.settings_json, nullptr, false);
   const json m = json::parse(r.metrics_json.empty() ? "{}" : r.metrics_json, nullptr, false);
@@ -1210,12 +1241,9 @@ std::string Operator::run_mcap(const std::string& id) const {
   const json settings = json::parse(r->settings_json, nullptr, false);
   info.dt = settings.is_object() && settings.contains("dt") ? settings["dt"].get<double>()
                                                             : impl_->scene.control.dt;
-  info.metadata = {{"plan_id", r->plan_id},
-                   {"outcome", r->outcome},
-                   {"stop_reason", r->stop_reason},
-                   {"scene", impl_->scene.name},
-                   {"settings", r->settings_json},
-                   {"metrics", r->metrics_json}};
+  info.metadata = {{"plan_id", r->plan_id},         {"outcome", r->outcome},
+                   {"stop_reason", r->stop_reason}, {"scene", impl_->scene.name},
+                   {"settings", r->settings_json},  {"metrics", r->metrics_json}};
   return run_log_mcap(impl_->store.samples(id), info);
 }
 
@@ -1250,14 +1278,13 @@ std::string Operator::status_line() const {
   const json& l = st["loop"];
   int n = std::snprintf(buf, sizeof buf, "robot %-7s q=[%+.3f %+.3f] rad u=[%+.2f %+.2f] A",
                         r["mode"].get<std::string>().c_str(), r["q"][0].get<double>(),
-                        r["q"][1].get<double>(), r["u"][0].get<double>(),
-                        r["u"][1].get<double>());
+                        r["q"][1].get<double>(), r["u"][0].get<double>(), r["u"][1].get<double>());
   if (!st["run"].is_null()) {
     const json& run = st["run"];
-    n += std::snprintf(buf + n, sizeof buf - n, " | run %s %s %3.0f%% max e %.2f mm",
-                       run["id"].get<std::string>().c_str(),
-                       run["phase"].get<std::string>().c_str(),
-                       run["progress"].get<double>() * 100.0, run["max_e_ee"].get<double>() * 1e3);
+    n +=
+        std::snprintf(buf + n, sizeof buf - n, " | run %s %s %3.0f%% max e %.2f mm",
+                      run["id"].get<std::string>().c_str(), run["phase"].get<std::string>().c_str(),
+                      run["progress"].get<double>() * 100.0, run["max_e_ee"].get<double>() * 1e3);
   } else {
     n += std::snprintf(buf + n, sizeof buf - n, " | no run");
   }

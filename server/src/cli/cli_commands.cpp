@@ -37,22 +37,6 @@ int run_reporting_failures(const char* command, const FlagNames& flags,
   }
 }
 
-int run_reporting_failures(const char* command, const std::function<int()>& work) {
-  try {
-    return work();
-  } catch (const UsageError&) {
-    throw;
-  } catch (const std::invalid_argument& e) {
-    throw UsageError(e.what());
-  } catch (const Error& e) {
-    if (e.kind() == ErrorKind::InvalidRequest) throw UsageError(e.what());
-    std::fprintf(stderr, "armop %s: %s\n", command, e.what());
-  } catch (const std::exception& e) {
-    std::fprintf(stderr, "armop %s: %s\n", command, e.what());
-  }
-  return 1;
-}
-
 std::pair<double, double> parse_pair(const std::string& text, const std::string& option) {
   const auto comma = text.find(',');
   auto number = [&](std::string_view s, double& out) {

@@ -55,12 +55,6 @@ using FlagNames = std::map<std::string, std::string, std::less<>>;
 int run_reporting_failures(const char* command, const FlagNames& flags,
                            const std::function<int()>& work);
 
-/// The mapping before typed errors, kept for `armop simulate` until it moves to the overload
-/// above: UsageError, std::invalid_argument and armop::Error of kind InvalidRequest are rethrown
-/// as UsageError (main reports "armop: <what>", exit 2); anything else is reported as
-/// "armop <command>: <what>" (exit 1). Field names are not shown.
-int run_reporting_failures(const char* command, const std::function<int()>& work);
-
 /// Parses "X,Y" (two finite numbers) or throws UsageError naming the option.
 std::pair<double, double> parse_pair(const std::string& text, const std::string& option);
 

@@ -35,6 +35,20 @@ McapRunInfo mcap_run_info(const SimulateArgs& a, const SimulationResult& result)
   return info;
 }
 
+const FlagNames kSimulateFlags = {
+    {"scene", "--scene"},
+    {"trajectory", "--traj"},
+    {"controller", "--controller"},
+    {"prediction", "--prediction"},
+    {"cost_indexing", "--cost-indexing"},
+    {"feedback", "--feedback"},
+    {"dt", "--dt"},
+    {"horizon", "--horizon"},
+    {"dump_qp", "--dump-qp"},
+    {"paper", "--paper"},
+    {"mcap", "--mcap"},
+};
+
 int run_simulate(const SimulateArgs& a) {
   SimulateRequest req;
   if (!a.controller.empty()) req.controller = a.controller;
@@ -54,7 +68,7 @@ int run_simulate(const SimulateArgs& a) {
   if (!a.dump_qp.empty()) req.dump_qp_path = a.dump_qp;
   req.paper_mpc = a.paper;
   req.ideal_plant = a.ideal;
-  return run_reporting_failures("simulate", [&] {
+  return run_reporting_failures("simulate", kSimulateFlags, [&] {
     const Scene scene = load_scene(a.scene);
     const Trajectory traj = load_trajectory_csv(a.traj);
     const SimulationResult result = simulate(scene, traj, req);

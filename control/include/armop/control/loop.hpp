@@ -55,9 +55,9 @@ class SimulatedClock final : public LoopClock {
   /// `advance(dt)` integrates the plant by dt [s].
   template <class Plant>
   SimulatedClock(Plant& plant, double period)
-      : LoopClock(period), plant_(&plant), advance_([](void* p, double dt) {
-          static_cast<Plant*>(p)->advance(dt);
-        }) {}
+      : LoopClock(period),
+        plant_(&plant),
+        advance_([](void* p, double dt) { static_cast<Plant*>(p)->advance(dt); }) {}
   void start() override { tick_ = 0; }
   double wait_for_tick(std::uint64_t k) override;
   double now() const override;
@@ -103,8 +103,8 @@ class SampleSink {
 struct RunSegment {
   RunPhase phase = RunPhase::Trajectory;
   Trajectory trajectory;
-  Controller* controller = nullptr;         ///< the segment's controller
-  std::unique_ptr<Controller> owned;        ///< holds `controller` when the segment owns it
+  Controller* controller = nullptr;   ///< the segment's controller
+  std::unique_ptr<Controller> owned;  ///< holds `controller` when the segment owns it
 
   static RunSegment owning(RunPhase phase, Trajectory traj, std::unique_ptr<Controller> c);
   static RunSegment lending(RunPhase phase, Trajectory traj, Controller& c);
@@ -130,8 +130,8 @@ const char* to_string(LoopStatus s);
 struct LoopTiming {
   std::uint64_t ticks = 0;
   std::uint64_t missed_deadlines = 0;
-  std::uint64_t dropped_samples = 0;  ///< samples the sink refused
-  double last_lateness = 0.0, max_lateness = 0.0;  ///< [s]
+  std::uint64_t dropped_samples = 0;                 ///< samples the sink refused
+  double last_lateness = 0.0, max_lateness = 0.0;    ///< [s]
   double last_step_time = 0.0, max_step_time = 0.0;  ///< controller step [s]
 };
 
@@ -180,9 +180,9 @@ class LoopRunner {
   SampleSink& sink_;
   RunProgram* program_ = nullptr;
   std::size_t segment_ = 0;
-  std::size_t segment_k_ = 0;     // samples run in the current segment
-  std::uint32_t run_k_ = 0;       // sample index within the run
-  double segment_t0_ = 0.0;       // backend time of the segment's first sample [s]
+  std::size_t segment_k_ = 0;  // samples run in the current segment
+  std::uint32_t run_k_ = 0;    // sample index within the run
+  double segment_t0_ = 0.0;    // backend time of the segment's first sample [s]
   bool segment_started_ = false;
   RunPhase phase_ = RunPhase::Trajectory;
   std::uint64_t tick_ = 0;
