@@ -297,7 +297,10 @@ TEST_F(HttpApi, DiscoveryListsEveryEndpointWithItsRole) {
   EXPECT_EQ(j["api_version"], 1);
   EXPECT_EQ(j["role"], "operator");
   std::set<std::tuple<std::string, std::string, std::string>> listed;
-  for (const auto& e : j["endpoints"]) listed.insert({e["method"], e["path"], e["role"]});
+  for (const auto& e : j["endpoints"]) {
+    listed.insert({e["method"].get<std::string>(), e["path"].get<std::string>(),
+                   e["role"].get<std::string>()});
+  }
   EXPECT_EQ(listed, kEndpoints);
   auto v = c.Get("/api", viewer_);
   ASSERT_TRUE(v);
@@ -451,9 +454,15 @@ TEST_F(HttpApi, UploadsAsRawSvgOrMultipartListAndDelete) {
   const std::string id = p["id"];
   EXPECT_TRUE(std::regex_match(id, std::regex("path_[0-9a-f]{12}"))) << id;
   EXPECT_EQ(p["name"], "scenario1.svg");
-  ASSERT_EQ(p["candidates"].size(), 1u) << p.dump();
-  EXPECT_GT(p["candidates"][0]["length"].get<double>(), 0.5);
-  EXPECT_GT(p["candidates"][0]["points"].size(), 2u);
+  // The drawing holds the tool path and the obstacle's outline; both are candidates.
+  const json* tool = nullptr;
+  for (const auto& cand : p["candidates"]) {
+    if (cand["id"] == "scenario1") tool = &cand;
+  }
+  ASSERT_NE(tool, nullptr) << p.dump();
+  EXPECT_GT((*tool)["length"].get<double>(), 0.5);
+  EXPECT_GT((*tool)["points"].size(), 2u);
+  EXPECT_EQ((*tool)["in_reach"], true);
 
   auto form = c.Post("/api/paths", op_,
                      httplib::MultipartFormDataItems{{"file", svg, "drawn.svg", "image/svg+xml"}});
@@ -654,7 +663,11 @@ TEST_F(HttpApi, PlanRunStopAndDownloads) {
 TEST_F(HttpApi, DrawnPathPlansAndPlanCancelAnswers) {
   auto c = client();
   const std::string path_id = upload_scenario1();
-  const json plan = plan_and_wait(json{{"path_id", path_id}}.dump());
+  // Two candidates: without a choice the plan fails and says which ones there are.
+  const json unchosen = plan_and_wait(json{{"path_id", path_id}}.dump());
+  EXPECT_EQ(unchosen.value("status", ""), "failed") << unchosen.dump();
+  EXPECT_NE(unchosen["error"]["error"].get<std::string>().find("scenario1"), std::string::npos);
+  const json plan = plan_and_wait(json{{"path_id", path_id}, {"candidate", "scenario1"}}.dump());
   EXPECT_EQ(plan.value("status", ""), "done") << plan.dump();
   EXPECT_GT(plan["tool_path"].size(), 2u);
   // Cancelling a finished plan is not an error of the request's form; the answer is JSON either
