@@ -262,8 +262,18 @@ struct ActiveRun {
   double duration = 0.0;  // of the whole program [s]
   double dt = 0.02;
   std::int64_t started_ms = 0;
+  /// Wall clock [ns since the epoch] when the loop ran the first sample; sample k ran at about
+  /// loop_start_ns + k dt + its lateness. Set by the loop thread (reading a clock neither blocks
+  /// nor allocates), read by the writer.
+  std::atomic<std::int64_t> loop_start_ns{0};
   json settings;
 };
+
+std::int64_t wall_ns() {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(
+             std::chrono::system_clock::now().time_since_epoch())
+      .count();
+}
 
 // What the loop tells the writer when a run ends.
 struct RunEnd {
@@ -494,6 +504,10 @@ void Operator::Impl::loop_main() {
     }
     const bool holding = !braked && !fault.load(std::memory_order_relaxed);
     const control::LoopStatus status = runner.tick(holding ? &hold : nullptr, token);
+    if (run != nullptr && runner.run_samples() == 1 &&
+        run->loop_start_ns.load(std::memory_order_relaxed) == 0) {
+      run->loop_start_ns.store(wall_ns(), std::memory_order_release);  // just after sample 0
+    }
     if (run != nullptr && status != control::LoopStatus::Running) {
       const bool ok = status == control::LoopStatus::Completed;
       if (clock.period() != scene.control.dt) runner.retime(scene.control.dt);
@@ -551,7 +565,12 @@ void Operator::Impl::flush(ActiveRun* run, std::vector<RunLogRow>& rows, control
     max_e_live.store(max_e, std::memory_order_relaxed);
     last_e_live.store(rows.back().e_ee, std::memory_order_relaxed);
   }
-  hub.publish("samples", samples_json(run->id, rows.front().k, rows).dump());
+  json ev = samples_json(run->id, rows.front().k, rows);
+  // For latency figures: when the run's first sample ran and when this batch left the server.
+  ev["t0_ns"] = run->loop_start_ns.load(std::memory_order_acquire);
+  ev["dt"] = run->dt;
+  ev["published_ns"] = wall_ns();
+  hub.publish("samples", ev.dump());
   rows.clear();
 }
 
