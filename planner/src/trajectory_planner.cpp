@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <string>
 
 #include "armop/model/dynamics.hpp"
 
@@ -68,6 +69,61 @@ double distance_to_polyline(const Vec2& p, const Polyline& line, std::size_t fir
   return best;
 }
 
+// One planning call's view of the caller's PlanProgress. A step maps its own fraction [0, 1] onto
+// its share [lo, hi] of the whole call, so the joint-waypoint step reports the same way whether it
+// is the whole call or the tail of a point-to-point move. The one place cancellation is checked.
+class ProgressRange {
+ public:
+  explicit ProgressRange(const PlanProgress* progress) : progress_(progress) {}
+
+  // Throws Error{Cancelled} if a stop was requested, else reports `fraction` of this range.
+  void report(double fraction, std::string_view stage) const {
+    if (progress_ == nullptr) return;
+    if (progress_->cancel.stop_requested()) {
+      throw Error(ErrorKind::Cancelled, "", "planning was cancelled");
+    }
+    if (progress_->report) progress_->report(map(fraction), stage);
+  }
+
+  // The part [a, b] of this range, 0 <= a < b <= 1, as a range of its own.
+  [[nodiscard]] ProgressRange part(double a, double b) const {
+    ProgressRange r = *this;
+    r.lo_ = map(a);
+    r.hi_ = map(b);
+    return r;
+  }
+
+ private:
+  // Measured back from hi_ so that fraction 1 lands on hi_ exactly, through any nesting: the last
+  // report of a whole call is then 1, not 1 - ulp.
+  [[nodiscard]] double map(double f) const { return hi_ - (1.0 - f) * (hi_ - lo_); }
+
+  const PlanProgress* progress_;
+  double lo_ = 0.0;
+  double hi_ = 1.0;
+};
+
+// The tail every plan shares: sampling with u_ff (eq. 12), the limit check and the report.
+void sample_and_check(const RobotParams& model, PlannedTrajectory& out, double dt,
+                      std::size_t waypoints, const ProgressRange& progress) {
+  progress.report(0.0, "sampling");
+  out.trajectory = sample_spline(model, out.spline, dt);
+  progress.report(0.6, "checking limits");
+  check_trajectory_limits(model, out.trajectory);
+  out.report = report_for(model, out.spline, out.trajectory, waypoints);
+}
+
+PlannedTrajectory joint_waypoints(const RobotParams& model, const std::vector<Vec2>& waypoints,
+                                  const TimingOptions& timing, const ProgressRange& progress) {
+  validate_timing(timing);
+  progress.report(0.0, "timing");
+  PlannedTrajectory out;
+  out.spline = time_spline(model, waypoints, timing);
+  sample_and_check(model, out, timing.dt, waypoints.size(), progress.part(0.5, 1.0));
+  progress.report(1.0, "done");
+  return out;
+}
+
 }  // namespace
 
 Trajectory sample_spline(const RobotParams& model, const JointSpline& spline, double dt) {
@@ -93,25 +149,22 @@ Trajectory sample_spline(const RobotParams& model, const JointSpline& spline, do
 }
 
 PlannedTrajectory plan_joint_waypoints(const RobotParams& model, const std::vector<Vec2>& waypoints,
-                                       const TimingOptions& timing) {
-  validate_timing(timing);
-  PlannedTrajectory out;
-  out.spline = time_spline(model, waypoints, timing);
-  out.trajectory = sample_spline(model, out.spline, timing.dt);
-  check_trajectory_limits(model, out.trajectory);
-  out.report = report_for(model, out.spline, out.trajectory, waypoints.size());
-  return out;
+                                       const TimingOptions& timing, const PlanProgress* progress) {
+  return joint_waypoints(model, waypoints, timing, ProgressRange(progress));
 }
 
 PlannedTrajectory plan_point_to_point(const RobotParams& model, const Vec2& from, const Vec2& to,
-                                      Elbow elbow, const TimingOptions& timing) {
+                                      Elbow elbow, const TimingOptions& timing,
+                                      const PlanProgress* progress) {
+  const ProgressRange whole(progress);
+  whole.report(0.0, "inverse kinematics");
   // A boundary point such as full reach is a legitimate goal of a joint-space move.
   constexpr double kBoundaryTolerance = 1e-6;
   const IkResult a = inverse_kinematics(model, from, elbow, kBoundaryTolerance);
   if (!a.ok()) throw PlanningError("start " + a.message, "from");
   const IkResult b = inverse_kinematics(model, to, elbow, kBoundaryTolerance);
   if (!b.ok()) throw PlanningError("goal " + b.message, "to");
-  return plan_joint_waypoints(model, {a.q, b.q}, timing);
+  return joint_waypoints(model, {a.q, b.q}, timing, whole.part(0.05, 1.0));
 }
 
 namespace {
@@ -188,7 +241,8 @@ double executed_deviation(const RobotParams& model, const JointSpline& spline,
 }  // namespace
 
 PlannedTrajectory plan_drawn_path(const RobotParams& model, const std::vector<Segment>& drawing,
-                                  const DrawnPathOptions& opt, const TimingOptions& timing) {
+                                  const DrawnPathOptions& opt, const TimingOptions& timing,
+                                  const PlanProgress* progress) {
   validate_timing(timing);
   if (drawing.empty())
     throw PlanningError("the drawn path is empty", "svg", ErrorKind::InvalidInput);
@@ -201,6 +255,8 @@ PlannedTrajectory plan_drawn_path(const RobotParams& model, const std::vector<Se
         "the number of path points must be at least 2, got " + std::to_string(*opt.points),
         "points", ErrorKind::InvalidRequest);
   }
+  const ProgressRange whole(progress);
+  whole.report(0.0, "flattening the drawing");
   Polyline dense;
   try {
     dense = flatten(drawing, opt.tolerance / 20.0);
@@ -227,18 +283,26 @@ PlannedTrajectory plan_drawn_path(const RobotParams& model, const std::vector<Se
   std::size_t L =
       opt.points ? *opt.points
                  : std::max<std::size_t>(3, static_cast<std::size_t>(std::ceil(length / 0.05)) + 1);
-  while (true) {
+  const ProgressRange rounds = whole.part(0.05, 0.85);
+  for (int round = 0;; ++round) {
+    // How many rounds the tolerance needs is not known in advance, so each takes half of what the
+    // earlier ones left: the reports keep increasing however many there are.
+    const double left = std::ldexp(1.0, -round);
+    const ProgressRange this_round = rounds.part(1.0 - left, 1.0 - left / 2.0);
+    const std::string of_l = "L = " + std::to_string(L) + ": ";
+    this_round.report(0.0, of_l + "inverse kinematics");
     const Polyline pts = resample_count(dense, L);
     const std::vector<Vec2> q = path_ik(model, pts, opt);
+    this_round.report(0.4, of_l + "timing");
     PlannedTrajectory out;
     out.spline = time_spline(model, q, timing);
+    this_round.report(0.7, of_l + "path deviation");
     const double deviation = executed_deviation(model, out.spline, dense, dense_s, length, L);
     if (opt.points || deviation <= opt.tolerance) {
-      out.trajectory = sample_spline(model, out.spline, timing.dt);
-      check_trajectory_limits(model, out.trajectory);
-      out.report = report_for(model, out.spline, out.trajectory, L);
+      sample_and_check(model, out, timing.dt, L, whole.part(0.85, 1.0));
       out.report.max_path_deviation = deviation;
       out.report.path_length = length;
+      whole.report(1.0, "done");
       return out;
     }
     if (L >= opt.max_points) {

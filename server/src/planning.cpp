@@ -22,8 +22,15 @@ void validate_plan_request(const PlanRequest& req) {
     constexpr const char* kDrawnOnly = "applies to drawn paths only, not to a point-to-point move";
     if (req.points) bad("points", kDrawnOnly);
     if (!req.path_id.empty()) bad("path_id", kDrawnOnly);
+    if (req.path_index) bad("path_index", kDrawnOnly);
     if (req.svg_origin) bad("svg_origin", kDrawnOnly);
     if (req.svg_scale) bad("svg_scale", kDrawnOnly);
+  }
+  if (req.path_index && !req.path_id.empty()) {
+    bad("path_index", "choose the path by its id or label or by its position, not both");
+  }
+  if (req.path_index && *req.path_index == 0) {
+    bad("path_index", "path positions count from 1, got 0");
   }
   if (req.duration && req.time_scale != 1.0) {
     bad("duration", "a duration and a time scale exclude each other; give one");
@@ -38,24 +45,41 @@ planner::PlannedTrajectory plan(const Scene& scene, const PlanRequest& req) {
   timing.time_scale = req.time_scale;
   timing.duration = req.duration;
   const Elbow elbow = req.elbow.value_or(scene.robot.elbow);
-  if (p2p) return planner::plan_point_to_point(scene.robot, *req.from, *req.to, elbow, timing);
+  if (p2p) {
+    return planner::plan_point_to_point(scene.robot, *req.from, *req.to, elbow, timing,
+                                        req.progress);
+  }
 
   planner::DrawingMapping mapping;
   mapping.origin = req.svg_origin.value_or(scene.drawing.origin);
   mapping.scale = req.svg_scale ? req.svg_scale : scene.drawing.scale;
   std::vector<planner::Segment> segments;
+  const auto named = [&](const std::string& message) {
+    return req.svg_name.empty() ? message : req.svg_name + ": " + message;
+  };
   try {
-    segments = planner::import_svg_path(*req.svg, req.path_id, mapping);
+    if (req.path_index) {
+      const planner::SvgDocument doc = planner::parse_svg(*req.svg, mapping);
+      const std::size_t n = doc.paths.size();
+      if (*req.path_index > n) {
+        throw Error(ErrorKind::InvalidRequest, "path_index",
+                    named("the drawing has " + std::to_string(n) + (n == 1 ? " path" : " paths") +
+                          "; there is no path number " + std::to_string(*req.path_index)));
+      }
+      segments = planner::single_subpath_segments(doc.paths[*req.path_index - 1]);
+    } else {
+      segments = planner::import_svg_path(*req.svg, req.path_id, mapping);
+    }
   } catch (const planner::SvgError& e) {
     if (req.svg_name.empty()) throw;
-    throw Error(e.kind(), e.field(), req.svg_name + ": " + e.what());
+    throw Error(e.kind(), e.field(), named(e.what()));
   }
   planner::DrawnPathOptions path;
   path.elbow = elbow;
   path.tolerance = req.tolerance.value_or(scene.planning.tolerance);
   path.min_sin_beta = scene.planning.min_sin_beta;
   path.points = req.points;
-  return planner::plan_drawn_path(scene.robot, segments, path, timing);
+  return planner::plan_drawn_path(scene.robot, segments, path, timing, req.progress);
 }
 
 std::string plan_summary(const planner::PlannedTrajectory& planned, bool drawn) {

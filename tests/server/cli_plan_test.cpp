@@ -3,6 +3,10 @@
 
 #include <filesystem>
 #include <fstream>
+#include <stop_token>
+#include <tuple>
+#include <utility>
+#include <vector>
 
 #include "armop/model/dynamics.hpp"
 #include "armop/model/error.hpp"
@@ -181,6 +185,100 @@ TEST(CliPlan, RequestErrorsCarryKindAndField) {
   drawn.duration = 10.0;
   drawn.time_scale = 2.0;
   EXPECT_EQ(field_of(drawn), "duration");
+}
+
+// Choosing the element by its position: what the operator server does for candidates that have
+// neither id nor label ("#2").
+TEST(CliPlan, PathIndexSelectsTheElementInDocumentOrderAndRefusesZeroAndTooLarge) {
+  const Scene scene = load_scene(test::source_path("scenes/powercube-2dof/scene.yaml"));
+  PlanRequest req;
+  // User units are world millimetres (y down), as in the scenario drawing.
+  req.svg =
+      "<svg xmlns='http://www.w3.org/2000/svg' width='1000mm' height='1000mm' "
+      "viewBox='0 -1000 1000 1000'><path id='first' d='M 400,-500 h 50'/>"
+      "<path d='M 300,-600 h 50'/><line x1='500' y1='-400' x2='550' y2='-450'/></svg>";
+  req.svg_name = "three.svg";
+  const RobotParams& p = scene.robot;
+  const auto ends = [&](const planner::PlannedTrajectory& planned) {
+    return std::pair{end_effector(p, planned.trajectory.samples.front().q),
+                     end_effector(p, planned.trajectory.samples.back().q)};
+  };
+  req.path_index = 2;
+  auto [start, end] = ends(plan(scene, req));
+  EXPECT_LT((start - Vec2(0.30, 0.60)).norm(), 1e-9);
+  EXPECT_LT((end - Vec2(0.35, 0.60)).norm(), 1e-9);
+  req.path_index = 3;
+  std::tie(start, end) = ends(plan(scene, req));
+  EXPECT_LT((start - Vec2(0.50, 0.40)).norm(), 1e-9);
+  EXPECT_LT((end - Vec2(0.55, 0.45)).norm(), 1e-9);
+  // Position 1 is the element path_id "first" names.
+  req.path_index = 1;
+  const auto by_index = plan(scene, req);
+  PlanRequest by_id = req;
+  by_id.path_index.reset();
+  by_id.path_id = "first";
+  EXPECT_EQ(by_index.trajectory.samples.back().q, plan(scene, by_id).trajectory.samples.back().q);
+
+  req.path_index = 4;
+  try {
+    (void)plan(scene, req);
+    ADD_FAILURE() << "path_index 4 of 3 was accepted";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.kind(), ErrorKind::InvalidRequest);
+    EXPECT_EQ(e.field(), "path_index");
+    EXPECT_EQ(std::string(e.what()).rfind("three.svg: ", 0), 0u) << e.what();
+    EXPECT_NE(std::string(e.what()).find("has 3 paths"), std::string::npos) << e.what();
+  }
+  const auto field_of = [&](const PlanRequest& r) {
+    try {
+      (void)plan(scene, r);
+    } catch (const Error& e) {
+      EXPECT_EQ(e.kind(), ErrorKind::InvalidRequest) << e.what();
+      return e.field();
+    }
+    return std::string("<none>");
+  };
+  req.path_index = 0;
+  EXPECT_EQ(field_of(req), "path_index");
+  PlanRequest both = by_id;
+  both.path_index = 1;
+  EXPECT_EQ(field_of(both), "path_index");
+  PlanRequest p2p;
+  p2p.from = Vec2(0.6, 0.2);
+  p2p.to = Vec2(0, 1);
+  p2p.path_index = 1;
+  EXPECT_EQ(field_of(p2p), "path_index");
+}
+
+// plan() hands the request's progress object to the planner: the job's reports end at 1, and its
+// cancel token stops the plan.
+TEST(CliPlan, PlanPassesProgressAndCancellationThrough) {
+  const Scene scene = load_scene(test::source_path("scenes/powercube-2dof/scene.yaml"));
+  std::vector<double> fractions;
+  planner::PlanProgress progress;
+  progress.report = [&](double f, std::string_view) { fractions.push_back(f); };
+  PlanRequest req;
+  req.from = Vec2(0.6, 0.2);
+  req.to = Vec2(0.0, 1.0636);
+  req.progress = &progress;
+  (void)plan(scene, req);
+  ASSERT_FALSE(fractions.empty());
+  EXPECT_EQ(fractions.front(), 0.0);
+  EXPECT_EQ(fractions.back(), 1.0);
+
+  std::stop_source stop;
+  stop.request_stop();
+  progress.cancel = stop.get_token();
+  req = PlanRequest{};
+  req.svg = test::slurp(scenario1_path());
+  req.path_id = "scenario1";
+  req.progress = &progress;
+  try {
+    (void)plan(scene, req);
+    ADD_FAILURE() << "a cancelled plan was made";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.kind(), ErrorKind::Cancelled) << e.what();
+  }
 }
 
 const std::string kScenario1 = test::source_path("scenes/powercube-2dof/scenario1.svg");

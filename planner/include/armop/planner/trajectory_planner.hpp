@@ -5,10 +5,15 @@
 // report of singularity and limit margins. Offline code: everything here allocates and throws
 // armop::Error (PlanningError, or the Error of the timing options) with a sentence an operator can
 // act on and the input at fault: "from", "to", "svg" (the drawing), "points", "tolerance", "dt",
-// "duration", "time_scale", "trajectory" (the result leaves the joint limits).
+// "duration", "time_scale", "trajectory" (the result leaves the joint limits). Each entry point
+// takes an optional PlanProgress: progress reports and cancellation for a front end that runs the
+// planner as a job.
+#include <functional>
 #include <optional>
 #include <stdexcept>
+#include <stop_token>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "armop/model/error.hpp"
@@ -63,23 +68,50 @@ struct PlannedTrajectory {
   TrajectoryReport report;
 };
 
+/// Progress reports and cancellation for one planning call (a job of the operator server).
+///
+/// Threading: `report` is called synchronously on the thread that runs the planner, from inside
+/// the plan_* call: it should be cheap and hand the value on to other threads itself (a mutex, an
+/// atomic, an event hub); an exception it throws propagates out of the plan_* call. Cancelling is
+/// done from any thread through the std::stop_source that `cancel` came from.
+///
+/// Reports: fractions in [0, 1], each larger than the one before, the first 0 and, when the plan
+/// succeeds, the last exactly 1 (the result is complete; nothing is reported after it). Between
+/// them come the stages: inverse kinematics, timing, each round of the adaptive choice of L for a
+/// drawn path (a round's share halves each time, since how many rounds the tolerance needs is not
+/// known in advance), sampling and the limit check. `stage` is a short phrase for the operator
+/// ("timing", "L = 23: inverse kinematics"), valid only during the call.
+///
+/// Cancellation: checked at every report, before `report` is called; a stop requested on `cancel`
+/// makes the call throw Error(ErrorKind::Cancelled, "", "planning was cancelled"). A stop
+/// requested inside the final report (fraction 1) comes too late: the plan is returned.
+struct PlanProgress {
+  std::function<void(double fraction, std::string_view stage)> report;  ///< may be empty
+  std::stop_token cancel;  ///< default-constructed: never stops
+};
+
 /// Samples `spline` every dt and computes u_ff (eq. 12) with `model`.
 Trajectory sample_spline(const RobotParams& model, const JointSpline& spline, double dt);
 
 /// Times joint waypoints from any source (IK of a drawing, a planner) and samples them.
+/// `progress` (may be null) as PlanProgress says; the same holds for the two calls below, and
+/// the result does not depend on it.
 PlannedTrajectory plan_joint_waypoints(const RobotParams& model, const std::vector<Vec2>& waypoints,
-                                       const TimingOptions& timing);
+                                       const TimingOptions& timing,
+                                       const PlanProgress* progress = nullptr);
 
 /// Point-to-point move in joint space between the IK solutions of two tool positions [m] (the
 /// paper's second scenario). End points on the workspace boundary are accepted within a numerical
 /// tolerance; no near-singularity rejection (the report still gives min |det J|).
 PlannedTrajectory plan_point_to_point(const RobotParams& model, const Vec2& from, const Vec2& to,
-                                      Elbow elbow, const TimingOptions& timing);
+                                      Elbow elbow, const TimingOptions& timing,
+                                      const PlanProgress* progress = nullptr);
 
 /// A drawn path (world metres) resampled by arc length into L points, IK per point on one branch
 /// with continuous angles, timed, sampled; L grows until the executed tool path stays within
 /// `path.tolerance` of the drawing (unless path.points fixes it).
 PlannedTrajectory plan_drawn_path(const RobotParams& model, const std::vector<Segment>& drawing,
-                                  const DrawnPathOptions& path, const TimingOptions& timing);
+                                  const DrawnPathOptions& path, const TimingOptions& timing,
+                                  const PlanProgress* progress = nullptr);
 
 }  // namespace armop::planner

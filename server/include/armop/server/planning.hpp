@@ -14,8 +14,11 @@ struct PlanRequest {
   std::optional<std::string> svg;  ///< SVG file contents
   std::string svg_name;            ///< for messages
   std::string path_id;             ///< id or inkscape:label; empty = the only path
-  std::optional<Vec2> from, to;    ///< tool positions [m]
-  std::optional<Elbow> elbow;      ///< default: the scene's
+  /// The drawable element by its 1-based position in document order (planner::parse_svg's
+  /// `paths`): the way to choose an element that has neither id nor label. Excludes path_id.
+  std::optional<std::size_t> path_index;
+  std::optional<Vec2> from, to;  ///< tool positions [m]
+  std::optional<Elbow> elbow;    ///< default: the scene's
   std::optional<std::size_t> points;
   std::optional<Vec2> svg_origin;   ///< overrides drawing.origin [m]
   std::optional<double> svg_scale;  ///< overrides drawing.scale [m per user unit]
@@ -23,16 +26,22 @@ struct PlanRequest {
   std::optional<double> duration;   ///< [s]
   double time_scale = 1.0;
   std::optional<double> dt;  ///< overrides control.dt [s]
+  /// Progress reports and cancellation, passed to the planner as they are (see
+  /// planner::PlanProgress: the callback runs on the thread that calls plan()). Not owned; null
+  /// for none. Never part of the request's meaning: the plan is the same with or without it.
+  const planner::PlanProgress* progress = nullptr;
 };
 
 /// Throws Error{InvalidRequest} naming the field ("svg", "from", "to", "points", "path_id",
-/// "svg_origin", "svg_scale", "duration") if the request's options contradict each other; cheap,
-/// so a front end can check before it reads any file.
+/// "path_index", "svg_origin", "svg_scale", "duration") if the request's options contradict each
+/// other or path_index is 0; cheap, so a front end can check before it reads any file.
 void validate_plan_request(const PlanRequest& request);
 
 /// Throws armop::Error: InvalidRequest as validate_plan_request does, and whatever importing the
 /// drawing (planner::SvgError's kinds; the message then starts with svg_name) or planning it
-/// (planner::PlanningError, the timing options' Error) finds, each with its field.
+/// (planner::PlanningError, the timing options' Error) finds, each with its field; InvalidRequest
+/// on "path_index" when the drawing has fewer paths than it; Cancelled when request.progress's stop
+/// was requested.
 planner::PlannedTrajectory plan(const Scene& scene, const PlanRequest& request);
 
 /// One paragraph for the operator: duration, L, deviation, limit ratios, singularity margin.
