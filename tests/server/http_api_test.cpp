@@ -759,6 +759,19 @@ TEST_F(HttpApi, FullStreamCapacityAnswers503AndStopStillAnswers) {
   for (auto& t : clients) t.join();
 }
 
+TEST_F(HttpApi, StatusLinesGoToAPipeAsPlainLines) {
+  // stdout is a pipe here: no carriage returns or escape codes, whole lines that name the state.
+  std::string out;
+  for (int i = 0; i < 600 && out.find("\narmop serve: robot ") == std::string::npos; ++i) {
+    std::this_thread::sleep_for(100ms);
+    out = server_->output();
+  }
+  EXPECT_NE(out.find("\narmop serve: robot "), std::string::npos) << out;
+  EXPECT_EQ(out.find('\r'), std::string::npos);
+  EXPECT_EQ(out.find('\033'), std::string::npos);
+  EXPECT_EQ(server_->terminate(SIGINT), 0);
+}
+
 TEST_F(HttpApi, RestartKeepsTokensAndHistory) {
   const std::string op_token = server_->operator_token(), viewer_token = server_->viewer_token();
   EXPECT_NE(op_token, viewer_token);
