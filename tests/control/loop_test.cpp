@@ -1,0 +1,222 @@
+#include "armop/control/loop.hpp"
+
+#include <gtest/gtest.h>
+
+#include <memory>
+
+#include "alloc_guard.hpp"
+#include "armop/control/baselines.hpp"
+#include "armop/control/closed_loop.hpp"
+#include "armop/control/estimator.hpp"
+#include "armop/control/linearization.hpp"
+#include "armop/control/simulated_robot.hpp"
+#include "test_trajectories.hpp"
+
+namespace armop::control {
+namespace {
+
+// Keeps every row it is given (sized once).
+class Rows final : public SampleSink {
+ public:
+  explicit Rows(std::size_t n) { rows.reserve(n); }
+  bool on_sample(const RunLogRow& row) override {
+    if (rows.size() == rows.capacity()) return false;
+    rows.push_back(row);
+    return true;
+  }
+  std::vector<RunLogRow> rows;
+};
+
+// A backend that works like the simulated plant until a chosen read, then reports a fault.
+class FailingRobot final : public RobotBackend {
+ public:
+  FailingRobot(SimulatedRobot& plant, int fail_at_read) : plant_(plant), fail_at_(fail_at_read) {}
+  RobotStatus read_state(JointState& out) override {
+    return ++reads_ >= fail_at_ ? RobotStatus::Fault : plant_.read_state(out);
+  }
+  RobotStatus apply_currents(const Vec2& u) override { return plant_.apply_currents(u); }
+  void safe_stop() override {
+    ++safe_stops;
+    plant_.safe_stop();
+  }
+  RobotStatus release() override { return plant_.release(); }
+  int safe_stops = 0;
+
+ private:
+  SimulatedRobot& plant_;
+  int fail_at_;
+  int reads_ = 0;
+};
+
+struct Fixture {
+  RobotParams p;
+  Trajectory approach = test::quintic_move(p, Vec2(-2.0, 0.3), Vec2(-2.2, 0.4), 1.0, 0.02);
+  Trajectory main = test::quintic_move(p, Vec2(-2.2, 0.4), Vec2(-1.2, -0.6), 2.0, 0.02);
+  SimulatedRobot robot{p, PlantConfig{}};
+
+  RunProgram program() const {
+    RunProgram prog;
+    prog.segments.push_back(RunSegment::owning(
+        RunPhase::Approach, approach, std::make_unique<PidController>(p, approach, PidConfig{})));
+    prog.segments.push_back(RunSegment::owning(
+        RunPhase::Trajectory, main, std::make_unique<PidController>(p, main, PidConfig{})));
+    return prog;
+  }
+};
+
+TEST(LoopRunner, RunsTheApproachThenTheTrajectoryAndNumbersEverySample) {
+  Fixture f;
+  place_at_start(f.robot, f.approach);
+  RunProgram prog = f.program();
+  Rows sink(prog.total_samples());
+  SimulatedClock clock(f.robot, 0.02);
+  LoopRunner runner(f.p, f.robot, &f.robot, clock, sink);
+  EXPECT_EQ(runner.run(prog), LoopStatus::Completed);
+  const std::size_t na = f.approach.samples.size(), nm = f.main.samples.size();
+  ASSERT_EQ(sink.rows.size(), na + nm);
+  for (std::size_t i = 0; i < sink.rows.size(); ++i) {
+    const RunLogRow& r = sink.rows[i];
+    EXPECT_EQ(r.k, i);
+    if (i < na) {
+      EXPECT_EQ(r.phase, RunPhase::Approach);
+      EXPECT_EQ(r.q_des, f.approach.samples[i].q);
+      // Approach samples lead up to the trajectory's t = 0, one period apart.
+      EXPECT_NEAR(r.t, -static_cast<double>(na - i) * 0.02, 1e-9);
+    } else {
+      EXPECT_EQ(r.phase, RunPhase::Trajectory);
+      EXPECT_EQ(r.q_des, f.main.samples[i - na].q);
+      EXPECT_DOUBLE_EQ(r.t, f.main.samples[i - na].t);
+    }
+  }
+  // The approach hands over where the trajectory starts: no jump at the handover, and the PID's
+  // usual tracking error (tens of mm on the mismatched plant) throughout.
+  double max_e = 0.0;
+  for (const RunLogRow& r : sink.rows) max_e = std::max(max_e, r.e_ee);
+  EXPECT_LT(max_e, 0.05);
+  EXPECT_LT(sink.rows[na].e_ee, 0.01);
+  EXPECT_FALSE(f.robot.braked());
+}
+
+TEST(LoopRunner, ABackendFaultEndsTheRunWithOneSafeStopAndKeepsTheRowsBeforeIt) {
+  Fixture f;
+  place_at_start(f.robot, f.approach);
+  FailingRobot failing(f.robot, 31);
+  RunProgram prog = f.program();
+  Rows sink(prog.total_samples());
+  SimulatedClock clock(f.robot, 0.02);
+  LoopRunner runner(f.p, failing, &f.robot, clock, sink);
+  EXPECT_EQ(runner.run(prog), LoopStatus::Faulted);
+  EXPECT_STREQ(runner.stop_reason(), "robot fault while reading the state");
+  EXPECT_EQ(sink.rows.size(), 30u);
+  EXPECT_EQ(failing.safe_stops, 1);
+  EXPECT_TRUE(f.robot.braked());
+  EXPECT_FALSE(runner.active());
+}
+
+TEST(LoopRunner, IdleTicksHoldThePoseWithoutRecordingSamples) {
+  Fixture f;
+  Vec4 x0;
+  x0 << Vec2(-1.0, -0.8), Vec2::Zero();
+  f.robot.reset(x0);
+  Rows sink(10);
+  SimulatedClock clock(f.robot, 0.02);
+  LoopRunner runner(f.p, f.robot, &f.robot, clock, sink);
+  HoldController hold(f.p, PidConfig{}, 0.02);
+  hold.set_target(Vec2(-1.0, -0.8));
+  for (int i = 0; i < 250; ++i) ASSERT_EQ(runner.tick(&hold, {}), LoopStatus::Running);
+  EXPECT_TRUE(sink.rows.empty());
+  // 5 s against gravity and the plant's mismatch: held within a few mrad (stiction keeps the
+  // last of the error), where without the hold the arm falls away.
+  EXPECT_LT((f.robot.true_angles() - Vec2(-1.0, -0.8)).norm(), 1e-2);
+  EXPECT_EQ(runner.timing().ticks, 250u);
+  f.robot.reset(x0);
+  for (int i = 0; i < 50; ++i) ASSERT_EQ(runner.tick(nullptr, {}), LoopStatus::Running);
+  EXPECT_GT((f.robot.true_angles() - Vec2(-1.0, -0.8)).norm(), 0.1);
+}
+
+TEST(LoopRunner, AStopRequestEndsTheProgramWithASafeStopBeforeTheNextSample) {
+  Fixture f;
+  place_at_start(f.robot, f.approach);
+  RunProgram prog = f.program();
+  Rows sink(prog.total_samples());
+  SimulatedClock clock(f.robot, 0.02);
+  LoopRunner runner(f.p, f.robot, &f.robot, clock, sink);
+  std::stop_source stop;
+  runner.begin(prog);
+  for (int i = 0; i < 10; ++i)
+    ASSERT_EQ(runner.tick(nullptr, stop.get_token()), LoopStatus::Running);
+  stop.request_stop();
+  EXPECT_EQ(runner.tick(nullptr, stop.get_token()), LoopStatus::Stopped);
+  EXPECT_EQ(sink.rows.size(), 10u);
+  EXPECT_TRUE(f.robot.braked());
+}
+
+TEST(LoopRunner, RunningAProgramAllocatesNothing) {
+  Fixture f;
+  place_at_start(f.robot, f.approach);
+  RunProgram prog = f.program();
+  Rows sink(prog.total_samples());
+  SimulatedClock clock(f.robot, 0.02);
+  LoopRunner runner(f.p, f.robot, &f.robot, clock, sink);
+  HoldController hold(f.p, PidConfig{}, 0.02);
+  test::AllocationCounter counter;
+  EXPECT_EQ(runner.run(prog), LoopStatus::Completed);
+  hold.set_target(runner.last_measurement().q);
+  for (int i = 0; i < 100; ++i) (void)runner.tick(&hold, {});
+  EXPECT_EQ(counter.allocations(), 0u);
+}
+
+// The wall clock wakes at absolute due times: the ticks' lateness is measured, never negative, and
+// the plant attached to it has been integrated up to the last wake-up.
+TEST(WallClock, WakesAtAbsoluteDueTimesAndIntegratesThePlantToThem) {
+  Fixture f;
+  f.robot.reset(Vec4(-1.0, -0.8, 0.0, 0.0), 0.0);
+  WallClock clock(f.robot, 0.005);
+  clock.start();
+  double last = 0.0;
+  for (std::uint64_t k = 0; k < 20; ++k) {
+    const double late = clock.wait_for_tick(k);
+    EXPECT_GE(late, 0.0);
+    const double now = clock.now();
+    EXPECT_GE(now, static_cast<double>(k) * 0.005);
+    last = now;
+  }
+  EXPECT_GE(f.robot.time(), 19 * 0.005 - 1e-9);
+  EXPECT_LE(f.robot.time(), last + 1e-9);
+}
+
+TEST(SampleIndex, RoundsToTheNearestSampleAndClamps) {
+  EXPECT_EQ(sample_index(-0.5, 0.02, 10), 0u);
+  EXPECT_EQ(sample_index(0.0, 0.02, 10), 0u);
+  EXPECT_EQ(sample_index(0.0299, 0.02, 10), 1u);
+  EXPECT_EQ(sample_index(0.0301, 0.02, 10), 2u);
+  EXPECT_EQ(sample_index(5 * 0.02 + 1e-13, 0.02, 10), 5u);
+  EXPECT_EQ(sample_index(5 * 0.02 - 1e-13, 0.02, 10), 5u);
+  EXPECT_EQ(sample_index(100.0, 0.02, 10), 9u);
+}
+
+// Second method: one prediction over two periods integrates the same mean as two predictions of
+// one period each (same RK4 substeps), since the mean does not depend on the covariance.
+TEST(StateEstimator, PredictionOverTwoPeriodsEqualsTwoOnePeriodPredictionsInTheMean) {
+  const RobotParams p;
+  const Trajectory traj = test::quintic_move(p, Vec2(-2.0, 0.3), Vec2(-2.2, 0.4), 1.0, 0.02);
+  const LtvModel ltv(p, traj);
+  EstimatorConfig cfg;
+  cfg.max_substep = 5e-3;
+  StateEstimator once(p, 0.02, cfg), twice(p, 0.02, cfg);
+  const Vec4 x0(-2.0, 0.3, 0.1, -0.2);
+  once.reset(x0);
+  twice.reset(x0);
+  const Vec2 u(0.4, -0.3);
+  once.predict(u, ltv.at(0).A_d, ltv.at(0).B_d, 0.04);
+  twice.predict(u, ltv.at(0).A_d, ltv.at(0).B_d, 0.02);
+  twice.predict(u, ltv.at(0).A_d, ltv.at(0).B_d, 0.02);
+  EXPECT_LT((once.state() - twice.state()).norm(), 1e-12);
+  // A stamp that repeats (no time passed) leaves the estimate alone.
+  const Vec4 before = once.state();
+  once.predict(u, ltv.at(0).A_d, ltv.at(0).B_d, 0.0);
+  EXPECT_EQ(once.state(), before);
+}
+
+}  // namespace
+}  // namespace armop::control
