@@ -67,6 +67,8 @@ function stopServer(child) {
 
 async function shot(page, name) {
   fs.mkdirSync(artifacts, { recursive: true });
+  // A full-page shot draws the fixed header where the page is scrolled to: start from the top.
+  await page.evaluate(() => window.scrollTo(0, 0));
   await page.screenshot({ path: path.join(artifacts, `${name}.png`), fullPage: true });
 }
 
@@ -121,7 +123,10 @@ test('browser end to end: upload, plan, run, stop, history, CSV, viewer', { time
       assert.equal(await page.isVisible('#upload-error'), false, await page.textContent('#upload-error'));
       const options = await page.$$eval('#candidate-select option', (os) => os.map((o) => o.textContent));
       assert.ok(options.length >= 1, 'no candidate listed');
-      assert.ok(options.some((o) => /scenario/i.test(o)), `scenario 1 not among the candidates: ${options}`);
+      const scenario = options.findIndex((o) => /scenario 1/i.test(o));
+      assert.ok(scenario >= 0, `scenario 1 not among the candidates: ${options}`);
+      // The file also holds the obstacle (a rectangle): choose the drawn path.
+      await page.selectOption('#candidate-select', String(scenario));
       await shot(page, '2-uploaded');
     });
 
@@ -210,6 +215,8 @@ test('browser end to end: upload, plan, run, stop, history, CSV, viewer', { time
         return res.status;
       }, planId);
       assert.equal(status, 403);
+      // With nothing running, the page shows the last run, filled from GET /api/runs/{id}/samples.
+      await viewer.waitForFunction(() => Number(document.querySelector('#plot-q').dataset.points || 0) > 10, null, { timeout: 15000 });
       await shot(viewer, '7-viewer');
       await viewer.close();
     });

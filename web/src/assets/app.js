@@ -249,13 +249,22 @@ function applyStatus(s) {
     wrap.hidden = true;
     $('st-eee').textContent = '–';
   }
+  // API.md names lateness_p50/p99 and samples; a server may report the latest lateness and ticks.
   const l = s.loop || {};
+  const p99 = Number.isFinite(l.lateness_p99);
+  const late = p99 ? l.lateness_p99 : l.lateness;
   $('st-loop').textContent = l.period
-    ? `${fmt.ms(l.period, 0)} ms · p99 +${fmt.ms(l.lateness_p99, 2)} · ${l.missed_deadlines ?? 0} missed`
+    ? `${fmt.ms(l.period, 0)} ms · late ${p99 ? 'p99 ' : ''}${fmt.ms(late, 2)} ms · ${l.missed_deadlines ?? 0} missed`
     : '–';
-  $('st-loop').title = l.period
-    ? `lateness p50 ${fmt.ms(l.lateness_p50, 3)} ms, max ${fmt.ms(l.lateness_max, 3)} ms; step time p50 ${fmt.ms(l.step_time_p50, 3)} ms, max ${fmt.ms(l.step_time_max, 3)} ms; ${l.samples ?? 0} samples`
-    : '';
+  const parts = [];
+  if (Number.isFinite(l.lateness_p50)) parts.push(`lateness p50 ${fmt.ms(l.lateness_p50, 3)} ms`);
+  if (Number.isFinite(l.lateness_max)) parts.push(`lateness max ${fmt.ms(l.lateness_max, 3)} ms`);
+  if (Number.isFinite(l.step_time_p50)) parts.push(`step time p50 ${fmt.ms(l.step_time_p50, 3)} ms`);
+  if (Number.isFinite(l.step_time_max)) parts.push(`step time max ${fmt.ms(l.step_time_max, 3)} ms`);
+  const ticks = l.samples ?? l.ticks;
+  if (Number.isFinite(ticks)) parts.push(`${ticks} ticks`);
+  if (l.dropped_samples) parts.push(`${l.dropped_samples} samples dropped`);
+  $('st-loop').title = parts.join('; ');
   const faults = s.faults || [];
   $('st-faults').textContent = faults.length ? faults.join('; ') : 'none';
   $('st-faults-wrap').dataset.level = faults.length ? 'error' : 'ok';

@@ -67,7 +67,7 @@ export class History {
         })),
         h('td', { class: 'mono', title: `${r.id}\nplan ${r.plan_id || '–'}` }, fmt.short(r.id)),
         h('td', {}, fmt.time(r.started_ms)),
-        h('td', {}, [s.controller || '–', s.prediction && s.controller === 'mpc' ? ` (${s.prediction})` : ''].join('')),
+        h('td', { class: 'wrap' }, [s.controller || '–', s.prediction && s.controller === 'mpc' ? ` (${s.prediction})` : ''].join('')),
         h('td', { class: 'num' }, s.dt ? `${(s.dt * 1e3).toFixed(0)} ms` : '–'),
         h('td', {}, h('span', { class: `badge ${r.outcome}`, title: r.stop_reason || '' },
           OUTCOME_WORDS[r.outcome] || r.outcome || '–'),
