@@ -286,6 +286,7 @@ struct RunEnd {
 struct PlanJob {
   std::string id;
   json request;
+  std::stop_source cancel;
 };
 
 }  // namespace
@@ -336,7 +337,7 @@ struct Operator::Impl {
   std::condition_variable plans_cv;
   std::deque<PlanJob> plan_queue;
   std::map<std::string, double> plan_progress;
-  std::string cancel_plan_id;
+  PlanJob* running_plan = nullptr;  // the job on the planner thread (guarded by plans_mutex)
 
   std::thread loop_thread, writer_thread, planner_thread;
   std::atomic<bool> stopping{false};
@@ -676,10 +677,7 @@ void Operator::Impl::planner_main() {
       if (stopping.load()) return;
       job = std::move(plan_queue.front());
       plan_queue.pop_front();
-      if (cancel_plan_id == job.id) {
-        cancel_plan_id.clear();
-        continue;
-      }
+      running_plan = &job;
     }
     run_plan(job);
   }
@@ -724,7 +722,13 @@ PlanRequest plan_request_from(const json& j, const RunStore& store, std::string&
     req.svg_name = stored->name;
     if (auto c = string_field(j, "candidate")) {
       candidate = *c;
-      req.path_id = *c;
+      // Candidates without an SVG id are named "#<n>" (1-based, document order).
+      if (c->size() > 1 && (*c)[0] == '#' &&
+          c->find_first_not_of("0123456789", 1) == std::string::npos && c->size() < 8) {
+        req.path_index = std::stoul(c->substr(1));
+      } else {
+        req.path_id = *c;
+      }
     }
   } else if (j.contains("candidate")) {
     bad_field("candidate", "candidate needs path_id");
@@ -798,7 +802,18 @@ void Operator::Impl::run_plan(const PlanJob& job) {
   progress("running", 0.0, nullptr);
   try {
     std::string path_id, candidate;
-    const PlanRequest req = plan_request_from(job.request, store, path_id, candidate);
+    PlanRequest req = plan_request_from(job.request, store, path_id, candidate);
+    planner::PlanProgress hook;
+    hook.cancel = job.cancel.get_token();
+    // Progress events at most every 2 %: the adaptive loop may report often.
+    double last_reported = 0.0;
+    hook.report = [&](double fraction, std::string_view) {
+      if (fraction - last_reported >= 0.02 && fraction < 1.0) {
+        last_reported = fraction;
+        progress("running", fraction, nullptr);
+      }
+    };
+    req.progress = &hook;
     const planner::PlannedTrajectory planned = ::armop::plan(scene, req);
     const json result = plan_result_json(planned, scene, req.svg.has_value());
     store.update_plan(job.id, "done", result.dump(),
@@ -806,9 +821,14 @@ void Operator::Impl::run_plan(const PlanJob& job) {
     progress("done", 1.0, nullptr);
   } catch (const std::exception& e) {
     const json err = error_json(e);
-    store.update_plan(job.id, "failed", json{{"error", err}}.dump(), "");
-    progress("failed", 1.0, &err);
+    const auto* typed = dynamic_cast<const Error*>(&e);
+    const char* status =
+        typed != nullptr && typed->kind() == ErrorKind::Cancelled ? "cancelled" : "failed";
+    store.update_plan(job.id, status, json{{"error", err}}.dump(), "");
+    progress(status, 1.0, &err);
   }
+  std::lock_guard<std::mutex> lock(plans_mutex);
+  running_plan = nullptr;
 }
 
 // --- runs ----------------------------------------------------------------------------------------
@@ -978,6 +998,7 @@ void Operator::shutdown() {
   {
     std::lock_guard<std::mutex> plans_lock(s.plans_mutex);
     s.stopping.store(true);
+    if (s.running_plan != nullptr) s.running_plan->cancel.request_stop();
   }
   s.plans_cv.notify_all();
   s.quit.store(true, std::memory_order_release);
@@ -1135,11 +1156,16 @@ void Operator::cancel_plan(const std::string& id) {
   const auto p = RunStore::plausible_id(id) ? s.store.plan(id) : std::nullopt;
   if (!p) throw Error(ErrorKind::NotFound, "id", "no plan " + id);
   std::lock_guard<std::mutex> lock(s.plans_mutex);
+  if (s.running_plan != nullptr && s.running_plan->id == id) {
+    s.running_plan->cancel.request_stop();  // the planner stops at its next progress report
+    return;
+  }
   const auto it = std::find_if(s.plan_queue.begin(), s.plan_queue.end(),
                                [&](const PlanJob& j) { return j.id == id; });
   if (it == s.plan_queue.end()) {
-    throw Error(ErrorKind::Conflict, "id",
-                "plan " + id + " is " + p->status + ": only a queued plan can be cancelled");
+    throw Error(
+        ErrorKind::Conflict, "id",
+        "plan " + id + " is " + p->status + ": only a queued or running plan can be cancelled");
   }
   s.plan_queue.erase(it);
   s.store.update_plan(id, "cancelled", "", "");
