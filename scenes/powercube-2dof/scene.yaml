@@ -74,6 +74,11 @@ control:
     kd: [3.0, 0.8]               # [A s/rad]
     anti_windup: true
 
+# armop serve: between runs the arm holds its pose (hold: PID about the pose with gravity
+# feed-forward) or rests on its brakes (brake). After a stop or a fault it is always braked.
+server:
+  idle: hold
+
 # A camera looking at the arm's plane (optional; this scene has none). `armop template --snapshot`
 # needs its plane homography to rectify a snapshot onto the plane; intrinsics and distortion come
 # with the vision module.

@@ -59,9 +59,16 @@ ControlSettings load_control(const ConfigNode& n) {
   return c;
 }
 
+ServerSettings load_server(const ConfigNode& n) {
+  n.expect_only({"idle"});
+  ServerSettings s;
+  s.idle = n.choice_or("idle", {"hold", "brake"}, s.idle);
+  return s;
+}
+
 Scene from_root(const ConfigNode& root, std::string path) {
-  root.expect_only(
-      {"name", "description", "robot", "plant", "drawing", "planning", "control", "camera"});
+  root.expect_only({"name", "description", "robot", "plant", "drawing", "planning", "control",
+                    "camera", "server"});
   Scene s;
   s.path = std::move(path);
   s.name = root.string("name");
@@ -72,6 +79,7 @@ Scene from_root(const ConfigNode& root, std::string path) {
   if (auto p = root.optional_child("planning")) s.planning = load_planning(*p);
   if (auto c = root.optional_child("control")) s.control = load_control(*c);
   if (auto c = root.optional_child("camera")) s.camera = load_camera(*c);
+  if (auto v = root.optional_child("server")) s.server = load_server(*v);
   return s;
 }
 

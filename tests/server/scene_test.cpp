@@ -24,6 +24,14 @@ TEST(Scene, DefaultSceneLoadsWithThePapersModelAndTheDefaultMismatch) {
   EXPECT_DOUBLE_EQ(s.control.dt, 0.02);
 }
 
+TEST(Scene, ServerIdleIsHoldByDefaultAndOnlyHoldOrBrake) {
+  EXPECT_EQ(load_scene(test::source_path("scenes/powercube-2dof/scene.yaml")).server.idle, "hold");
+  const std::string base = "name: s\nrobot: {}\n";
+  EXPECT_EQ(parse_scene(base + "server: {idle: brake}\n", "s.yaml").server.idle, "brake");
+  EXPECT_THROW((void)parse_scene(base + "server: {idle: float}\n", "s.yaml"), ConfigError);
+  EXPECT_THROW((void)parse_scene(base + "server: {idel: hold}\n", "s.yaml"), ConfigError);
+}
+
 TEST(Scene, ExtendsMergesTheBaseKeyByKey) {
   const Scene s = load_scene(test::source_path("scenes/powercube-2dof/scene-tight-current.yaml"));
   EXPECT_EQ(s.name, "powercube-2dof-tight-current");

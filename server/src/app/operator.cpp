@@ -433,6 +433,7 @@ Operator::Impl::Impl(const OperatorOptions& opts)
   x0 << q0 + scene.plant.joint_offsets, Vec2::Zero();
   robot.reset(x0, 0.0);
   hold.set_target(q0);
+  if (scene.server.idle == "brake") robot.safe_stop();
   for (const std::string& id : store.aborted_at_open()) {
     last_stop_reason = "run " + id + " was aborted: the server ended while it ran";
   }
@@ -476,7 +477,7 @@ void Operator::Impl::publish_snapshot(Mode m) {
 void Operator::Impl::loop_main() {
   ActiveRun* run = nullptr;
   std::stop_token token;
-  bool braked = false;
+  bool braked = scene.server.idle == "brake";
   while (!quit.load(std::memory_order_acquire)) {
     if (run == nullptr) {
       if (ActiveRun* next = pending.exchange(nullptr, std::memory_order_acq_rel)) {
@@ -512,7 +513,10 @@ void Operator::Impl::loop_main() {
     if (run != nullptr && status != control::LoopStatus::Running) {
       const bool ok = status == control::LoopStatus::Completed;
       if (clock.period() != scene.control.dt) runner.retime(scene.control.dt);
-      if (ok) {
+      if (ok && scene.server.idle == "brake") {
+        robot.safe_stop();
+        braked = true;
+      } else if (ok) {
         hold.set_target(runner.last_measurement().q);
       } else {
         braked = true;  // the runner brought the robot to a safe stop
@@ -656,6 +660,7 @@ void Operator::Impl::writer_main() {
               {"qd", json::array({v[StateSnapshot::QD1], v[StateSnapshot::QD2]})},
               {"u", json::array({v[StateSnapshot::U1], v[StateSnapshot::U2]})},
               {"tool", vec2_json(end_effector(scene.robot, q))},
+              {"elbow", vec2_json(joint_points(scene.robot, q).elbow)},
               {"k", static_cast<std::uint64_t>(v[StateSnapshot::RUN_K])}};
       st["run_id"] = live != nullptr ? json(live->id) : json(nullptr);
       hub.publish("state", st.dump());
@@ -1045,7 +1050,9 @@ nlohmann::json Operator::add_path(std::string_view svg, const std::string& name)
         break;
       }
     }
-    json c{{"id", p.id.empty() ? "#" + std::to_string(index) : p.id},
+    std::string cid = p.id;
+    if (cid.empty()) cid.append(1, '#').append(std::to_string(index));
+    json c{{"id", cid},
            {"label", p.label.empty() ? (p.id.empty() ? p.element : p.id) : p.label},
            {"element", p.element},
            {"line", p.line},
@@ -1103,7 +1110,7 @@ std::string Operator::submit_plan(const nlohmann::json& request) {
   const std::string id = s.store.insert_plan(path_id, request.dump());
   {
     std::lock_guard<std::mutex> lock(s.plans_mutex);
-    s.plan_queue.push_back({id, request});
+    s.plan_queue.push_back(PlanJob{id, request, {}});
     s.plan_progress[id] = 0.0;
   }
   s.plans_cv.notify_one();

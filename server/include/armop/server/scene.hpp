@@ -42,6 +42,13 @@ struct CameraSettings {
   std::optional<Eigen::Matrix3d> plane_homography;
 };
 
+/// How `armop serve` keeps the robot between runs (scene section `server:`).
+struct ServerSettings {
+  /// hold: the arm holds its pose with a hold controller (PID about the pose + gravity
+  /// feed-forward); brake: it rests on its brakes, currents off.
+  std::string idle = "hold";
+};
+
 struct Scene {
   std::string path;  ///< file it was loaded from ("" for text)
   std::string name;
@@ -52,6 +59,7 @@ struct Scene {
   PlanningSettings planning;
   ControlSettings control;
   std::optional<CameraSettings> camera;  ///< absent when the scene has no camera
+  ServerSettings server;
 };
 
 /// Parses scene YAML; `source_name` names it in messages. Throws ConfigError.
