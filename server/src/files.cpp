@@ -1,5 +1,7 @@
 #include "armop/server/files.hpp"
 
+#include <sys/random.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <cerrno>
@@ -7,6 +9,9 @@
 #include <cstring>
 #include <fstream>
 #include <sstream>
+#include <vector>
+
+#include "armop/model/error.hpp"
 
 namespace armop {
 
@@ -42,6 +47,34 @@ void write_file_atomically(const std::string& path, const std::string& contents)
     std::remove(tmp.c_str());
     throw FileError(path + ": cannot replace (" + why + ")");
   }
+}
+
+void make_private_dirs(const std::string& dir) {
+  if (dir.empty()) throw Error(ErrorKind::Io, "data_dir", "the data directory is empty");
+  for (std::size_t pos = 1; pos <= dir.size(); ++pos) {
+    if (pos != dir.size() && dir[pos] != '/') continue;
+    const std::string part = dir.substr(0, pos);
+    if (::mkdir(part.c_str(), 0700) != 0 && errno != EEXIST) {
+      throw Error(ErrorKind::Io, "data_dir",
+                  part + ": cannot create directory (" + std::strerror(errno) + ")");
+    }
+  }
+}
+
+std::string random_hex(std::size_t bytes) {
+  // getrandom never returns short for <= 256 bytes once the pool is initialised.
+  std::vector<unsigned char> b(bytes);
+  if (::getrandom(b.data(), b.size(), 0) != static_cast<ssize_t>(b.size())) {
+    throw Error(ErrorKind::Io, "", std::string("getrandom failed: ") + std::strerror(errno));
+  }
+  static constexpr char kHex[] = "0123456789abcdef";
+  std::string out;
+  out.reserve(2 * bytes);
+  for (unsigned char c : b) {
+    out += kHex[c >> 4];
+    out += kHex[c & 15];
+  }
+  return out;
 }
 
 }  // namespace armop

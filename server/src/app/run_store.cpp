@@ -16,6 +16,7 @@
 #include <string_view>
 
 #include "armop/model/error.hpp"
+#include "armop/server/files.hpp"
 
 namespace armop {
 
@@ -110,39 +111,8 @@ std::int64_t now_ms() {
       .count();
 }
 
-// Ids are unguessable as well as unique: 48 bits from the kernel's CSPRNG (getrandom never
-// returns short for <= 256 bytes once the pool is initialised).
-std::string new_id(std::string_view kind) {
-  std::array<unsigned char, 6> b{};
-  if (::getrandom(b.data(), b.size(), 0) != static_cast<ssize_t>(b.size())) {
-    throw Error(ErrorKind::Io, "", std::string("getrandom failed: ") + std::strerror(errno));
-  }
-  static constexpr char kHex[] = "0123456789abcdef";
-  std::string id(kind);
-  id += '_';
-  for (unsigned char c : b) {
-    id += kHex[c >> 4];
-    id += kHex[c & 15];
-  }
-  return id;
-}
-
-// mkdir -p with 0700 for every directory it creates (existing ones are left as they are).
-void make_private_dirs(const std::string& dir) {
-  if (dir.empty()) throw Error(ErrorKind::Io, "data_dir", "the data directory is empty");
-  for (std::size_t pos = 1; pos <= dir.size(); ++pos) {
-    if (pos != dir.size() && dir[pos] != '/') continue;
-    const std::string part = dir.substr(0, pos);
-    if (::mkdir(part.c_str(), 0700) != 0 && errno != EEXIST) {
-      throw Error(ErrorKind::Io, "data_dir",
-                  part + ": cannot create directory (" + std::strerror(errno) + ")");
-    }
-  }
-  struct stat st {};
-  if (::stat(dir.c_str(), &st) != 0 || !S_ISDIR(st.st_mode)) {
-    throw Error(ErrorKind::Io, "data_dir", dir + ": not a directory");
-  }
-}
+// Ids are unguessable as well as unique: 48 bits from the kernel's CSPRNG.
+std::string new_id(std::string_view kind) { return std::string(kind) + '_' + random_hex(6); }
 
 class Stmt {
  public:

@@ -12,6 +12,7 @@
 #include <nlohmann/json.hpp>
 
 #include "armop/model/error.hpp"
+#include "armop/server/files.hpp"
 
 namespace armop {
 
@@ -27,20 +28,7 @@ std::string errno_text() { return std::strerror(errno); }
 }
 
 // A token grants control of a robot arm: it comes from the kernel's CSPRNG, not a seeded PRNG.
-std::string random_token() {
-  std::array<unsigned char, kTokenBytes> b{};
-  if (::getrandom(b.data(), b.size(), 0) != static_cast<ssize_t>(b.size())) {
-    throw Error(ErrorKind::Io, "", "getrandom failed: " + errno_text());
-  }
-  static constexpr char kHex[] = "0123456789abcdef";
-  std::string t;
-  t.reserve(2 * b.size());
-  for (unsigned char c : b) {
-    t += kHex[c >> 4];
-    t += kHex[c & 15];
-  }
-  return t;
-}
+std::string random_token() { return random_hex(kTokenBytes); }
 
 bool is_token(const std::string& s) {
   if (s.size() != 2 * kTokenBytes) return false;
@@ -48,19 +36,6 @@ bool is_token(const std::string& s) {
     if (!((c >= '0' && c <= '9') || (c >= 'a' && c <= 'f'))) return false;
   }
   return true;
-}
-
-// mkdir -p with 0700 for every directory it creates (existing ones are left as they are).
-void make_private_dirs(const std::string& dir) {
-  if (dir.empty()) throw Error(ErrorKind::Io, "data_dir", "the data directory is empty");
-  for (std::size_t pos = 1; pos <= dir.size(); ++pos) {
-    if (pos != dir.size() && dir[pos] != '/') continue;
-    const std::string part = dir.substr(0, pos);
-    if (::mkdir(part.c_str(), 0700) != 0 && errno != EEXIST) {
-      throw Error(ErrorKind::Io, "data_dir",
-                  part + ": cannot create directory (" + errno_text() + ")");
-    }
-  }
 }
 
 class Fd {
