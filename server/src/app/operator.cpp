@@ -320,14 +320,13 @@ struct Operator::Impl {
 
   // Mailbox (callers -> loop): lock-free.
   std::atomic<ActiveRun*> pending{nullptr};
-  std::atomic<ActiveRun*> running{nullptr};  // published by the loop
   std::atomic<bool> clear_fault_request{false};
   std::atomic<bool> fault{false};
   std::atomic<bool> quit{false};
   std::atomic<bool> loop_exited{false};
 
   // Runs: ownership stays here until the writer has recorded the end.
-  std::mutex runs_mutex;  // callers and writer; never the loop
+  mutable std::mutex runs_mutex;  // callers and writer; never the loop
   std::unique_ptr<ActiveRun> current;
   std::string last_stop_reason;
   std::map<std::string, double> run_max_e;  // live max e_ee per run id (writer)
@@ -493,7 +492,6 @@ void Operator::Impl::loop_main() {
           token = run->stop.get_token();
           if (run->dt != clock.period()) runner.retime(run->dt);
           runner.begin(run->program);
-          running.store(run, std::memory_order_release);
         }
       }
       if (clear_fault_request.exchange(false, std::memory_order_acq_rel)) {
@@ -526,7 +524,6 @@ void Operator::Impl::loop_main() {
         // Never full in practice (one end per run, drained at 100 Hz); a run end must not be lost.
         std::this_thread::yield();
       }
-      running.store(nullptr, std::memory_order_release);
       run = nullptr;
       token = {};
     }
@@ -547,7 +544,6 @@ void Operator::Impl::loop_main() {
                            runner.run_samples()})) {
       std::this_thread::yield();
     }
-    running.store(nullptr, std::memory_order_release);
   }
   loop_exited.store(true, std::memory_order_release);
 }
@@ -611,7 +607,6 @@ void Operator::Impl::writer_main() {
   for (;;) {
     const bool loop_done = loop_exited.load(std::memory_order_acquire);
     RunLogRow row;
-    ActiveRun* live = running.load(std::memory_order_acquire);
     while (samples.try_pop(row)) {
       if (row.k == 0) {
         // A new run's first sample: the run that the loop published (or the last one, if it
@@ -662,7 +657,11 @@ void Operator::Impl::writer_main() {
               {"tool", vec2_json(end_effector(scene.robot, q))},
               {"elbow", vec2_json(joint_points(scene.robot, q).elbow)},
               {"k", static_cast<std::uint64_t>(v[StateSnapshot::RUN_K])}};
-      st["run_id"] = live != nullptr ? json(live->id) : json(nullptr);
+      {
+        // Under the lock: the writer itself frees an ended run, and only under this lock.
+        std::lock_guard<std::mutex> lock(runs_mutex);
+        st["run_id"] = current ? json(current->id) : json(nullptr);
+      }
       hub.publish("state", st.dump());
     }
     if (loop_done && samples.empty() && ends.empty()) break;
@@ -949,7 +948,7 @@ json Operator::Impl::status_doc() const {
   json run_doc = nullptr;
   std::string reason;
   {
-    std::lock_guard<std::mutex> lock(const_cast<std::mutex&>(runs_mutex));
+    std::lock_guard<std::mutex> lock(runs_mutex);
     reason = last_stop_reason;
     if (current) {
       const double k = v[StateSnapshot::RUN_K];
