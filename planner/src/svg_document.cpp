@@ -578,6 +578,35 @@ Vector2d DrawingMapping::to_drawing(const Vector2d& world, const Vector2d& docum
   return Vector2d((world.x() - origin.x()) / s.x(), -(world.y() - origin.y()) / s.y());
 }
 
+namespace {
+
+// tinyxml2's error names are for programmers; the operator gets what is wrong in words (the line
+// comes with SvgError).
+const char* xml_problem(tinyxml2::XMLError err) {
+  switch (err) {
+    case tinyxml2::XML_ERROR_PARSING_ELEMENT:
+      return "an element is not closed or badly written";
+    case tinyxml2::XML_ERROR_PARSING_ATTRIBUTE:
+      return "an attribute is badly written";
+    case tinyxml2::XML_ERROR_PARSING_TEXT:
+      return "text outside any element";
+    case tinyxml2::XML_ERROR_PARSING_CDATA:
+      return "a CDATA section is not closed";
+    case tinyxml2::XML_ERROR_PARSING_COMMENT:
+      return "a comment is not closed";
+    case tinyxml2::XML_ERROR_PARSING_DECLARATION:
+      return "the XML declaration is badly written";
+    case tinyxml2::XML_ERROR_EMPTY_DOCUMENT:
+      return "the document has no element";
+    case tinyxml2::XML_ERROR_MISMATCHED_ELEMENT:
+      return "a closing tag does not match its opening tag";
+    default:
+      return "not well-formed XML";
+  }
+}
+
+}  // namespace
+
 SvgDocument parse_svg(std::string_view svg, const DrawingMapping& mapping) {
   if (svg.size() > kMaxDocumentBytes) {
     throw SvgError("document of " + std::to_string(svg.size()) + " bytes exceeds the limit of " +
@@ -595,8 +624,11 @@ SvgDocument parse_svg(std::string_view svg, const DrawingMapping& mapping) {
   }
   if (svg.empty()) throw SvgError("empty document");
   tinyxml2::XMLDocument xml;
-  if (xml.Parse(svg.data(), svg.size()) != tinyxml2::XML_SUCCESS) {
-    throw SvgError(std::string("malformed XML: ") + xml.ErrorStr(), xml.ErrorLineNum());
+  if (const tinyxml2::XMLError err = xml.Parse(svg.data(), svg.size());
+      err != tinyxml2::XML_SUCCESS) {
+    throw SvgError(std::string("malformed XML (") + xml_problem(err) +
+                       "); is this the SVG file as Inkscape saved it?",
+                   xml.ErrorLineNum());
   }
   const tinyxml2::XMLElement* root = xml.RootElement();
   if (root == nullptr || local_name(*root) != "svg") {

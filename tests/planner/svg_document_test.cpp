@@ -322,6 +322,15 @@ TEST(SvgDocument, SelectionErrorsListCandidates) {
   const SvgError malformed = error_of([&] { (void)import_svg_path("<svg"); });
   EXPECT_EQ(malformed.kind(), ErrorKind::InvalidInput);
   EXPECT_EQ(malformed.field(), "svg");
+  // In the operator's words, with the line: no parser-internal error names.
+  const SvgError unclosed = error_of([&] {
+    (void)import_svg_path(
+        "<svg xmlns=\"http://www.w3.org/2000/svg\">\n<path d=\"M 0 0 L 1 1\"\n</svg>");
+  });
+  EXPECT_NE(std::string(unclosed.what()).find("line 2"), std::string::npos) << unclosed.what();
+  EXPECT_NE(std::string(unclosed.what()).find("not closed or badly written"), std::string::npos)
+      << unclosed.what();
+  EXPECT_EQ(std::string(unclosed.what()).find("XML_ERROR"), std::string::npos) << unclosed.what();
   EXPECT_THROW((void)import_svg_path(svg("", "<text>hi</text>")), SvgError);
   // Several subpaths: a clear error naming the path.
   const SvgError strokes = error_of(
