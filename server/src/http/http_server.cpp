@@ -221,6 +221,9 @@ void HttpServer::Impl::configure() {
   // Short: an idle keep-alive connection holds a pool thread for this long.
   server.set_keep_alive_timeout(2);
   server.set_keep_alive_max_count(100);
+  // Small answers (status, samples, Stop) must not wait for Nagle's algorithm to meet the
+  // client's delayed ACK: that costs ~40 ms per request on a keep-alive connection.
+  server.set_tcp_nodelay(true);
   server.set_default_headers({
       {"Content-Security-Policy",
        "default-src 'self'; script-src 'self'; style-src 'self'; img-src 'self' data: blob:; "
