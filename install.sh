@@ -5,7 +5,7 @@
 set -euo pipefail
 
 packages=(
-  build-essential cmake pkg-config git
+  build-essential cmake pkg-config git curl
   libeigen3-dev libopencv-dev libompl-dev libfcl-dev libassimp-dev
   libsocketcan-dev libcpp-httplib-dev nlohmann-json3-dev libyaml-cpp-dev
   libspdlog-dev libcli11-dev libsqlite3-dev libtinyxml2-dev

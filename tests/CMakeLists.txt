@@ -64,4 +64,8 @@ set_tests_properties(web_e2e PROPERTIES
 add_test(NAME mcap_read_back
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/web/mcap_read_back.sh $<TARGET_FILE:armop> ${PROJECT_SOURCE_DIR})
 set_tests_properties(mcap_read_back PROPERTIES TIMEOUT 300)
+# The same check on what armop serve serves: a run's log.mcap and log.csv downloads.
+add_test(NAME mcap_server_read_back
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/web/mcap_server_read_back.sh $<TARGET_FILE:armop> ${PROJECT_SOURCE_DIR})
+set_tests_properties(mcap_server_read_back PROPERTIES TIMEOUT 300)
 # --- end mcap_read_back ---

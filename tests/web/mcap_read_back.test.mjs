@@ -1,8 +1,9 @@
-// The MCAP that `armop simulate --mcap` writes, read back by an independent reader (@mcap/core,
+// The MCAP that `armop simulate --mcap` writes (and `armop serve` serves as log.mcap), read back by an independent reader (@mcap/core,
 // Foxglove's TypeScript library: McapIndexedReader through the summary and indexes, and
 // McapStreamReader record by record) and compared with the CSV the same run wrote.
 //
-// Inputs (tests/web/mcap_read_back.sh sets them): ARMOP_MCAP, ARMOP_LOG_CSV, ARMOP_TRAJ_CSV.
+// Inputs (tests/web/mcap_read_back.sh and mcap_server_read_back.sh set them): ARMOP_MCAP,
+// ARMOP_LOG_CSV, and ARMOP_TRAJ_CSV or ARMOP_EXPECT_TRAJECTORY (the metadata's "trajectory").
 // Runs on Node 18 (node:test, no newer APIs). Nothing here skips: a missing input or a missing
 // web/node_modules is a failure (install.sh installs them).
 //
@@ -204,7 +205,8 @@ test('log times follow the sample index and the file is in time order', async ()
   for (const key of ['run_id', 'controller', 'scene', 'trajectory', 'dt', 'start_time_ns']) {
     assert.ok(meta.get(key), `armop.run metadata has ${key}`);
   }
-  assert.equal(meta.get('trajectory'), process.env.ARMOP_TRAJ_CSV);
+  // What the run followed: the trajectory file (armop simulate) or the plan (armop serve).
+  assert.equal(meta.get('trajectory'), process.env.ARMOP_EXPECT_TRAJECTORY || process.env.ARMOP_TRAJ_CSV);
   const start = BigInt(meta.get('start_time_ns'));
   const dt = Number(meta.get('dt'));
   const kColumn = csv.column('k');

@@ -1292,9 +1292,16 @@ std::string Operator::run_mcap(const std::string& id) const {
   const json settings = json::parse(r->settings_json, nullptr, false);
   info.dt = settings.is_object() && settings.contains("dt") ? settings["dt"].get<double>()
                                                             : impl_->scene.control.dt;
-  info.metadata = {{"plan_id", r->plan_id},         {"outcome", r->outcome},
-                   {"stop_reason", r->stop_reason}, {"scene", impl_->scene.name},
-                   {"settings", r->settings_json},  {"metrics", r->metrics_json}};
+  info.metadata = {{"plan_id", r->plan_id},
+                   {"controller", settings.is_object() && settings.contains("controller")
+                                      ? settings["controller"].get<std::string>()
+                                      : std::string()},
+                   {"trajectory", "plan " + r->plan_id},
+                   {"outcome", r->outcome},
+                   {"stop_reason", r->stop_reason},
+                   {"scene", impl_->scene.name},
+                   {"settings", r->settings_json},
+                   {"metrics", r->metrics_json}};
   return run_log_mcap(impl_->store.samples(id), info);
 }
 
