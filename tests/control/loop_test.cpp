@@ -48,12 +48,23 @@ class FailingRobot final : public RobotBackend {
   int reads_ = 0;
 };
 
+// An approach and a trajectory segment, each with its PID, on the simulated plant placed at the
+// approach's start; runner() drives it (or another backend in front of the same plant).
 struct Fixture {
   RobotParams p;
   Trajectory approach = test::quintic_move(p, Vec2(-2.0, 0.3), Vec2(-2.2, 0.4), 1.0, 0.02);
   Trajectory main = test::quintic_move(p, Vec2(-2.2, 0.4), Vec2(-1.2, -0.6), 2.0, 0.02);
   SimulatedRobot robot{p, PlantConfig{}};
+  RunProgram prog = program();
+  Rows sink{prog.total_samples()};
+  SimulatedClock clock{robot, 0.02};
 
+  Fixture() { place_at_start(robot, approach); }
+  LoopRunner runner(RobotBackend* backend = nullptr) {
+    return LoopRunner(p, backend != nullptr ? *backend : robot, &robot, clock, sink);
+  }
+
+ private:
   RunProgram program() const {
     RunProgram prog;
     prog.segments.push_back(RunSegment::owning(
@@ -66,16 +77,13 @@ struct Fixture {
 
 TEST(LoopRunner, RunsTheApproachThenTheTrajectoryAndNumbersEverySample) {
   Fixture f;
-  place_at_start(f.robot, f.approach);
-  RunProgram prog = f.program();
-  Rows sink(prog.total_samples());
-  SimulatedClock clock(f.robot, 0.02);
-  LoopRunner runner(f.p, f.robot, &f.robot, clock, sink);
-  EXPECT_EQ(runner.run(prog), LoopStatus::Completed);
+  LoopRunner runner = f.runner();
+  EXPECT_EQ(runner.run(f.prog), LoopStatus::Completed);
+  const std::vector<RunLogRow>& rows = f.sink.rows;
   const std::size_t na = f.approach.samples.size(), nm = f.main.samples.size();
-  ASSERT_EQ(sink.rows.size(), na + nm);
-  for (std::size_t i = 0; i < sink.rows.size(); ++i) {
-    const RunLogRow& r = sink.rows[i];
+  ASSERT_EQ(rows.size(), na + nm);
+  for (std::size_t i = 0; i < rows.size(); ++i) {
+    const RunLogRow& r = rows[i];
     EXPECT_EQ(r.k, i);
     if (i < na) {
       EXPECT_EQ(r.phase, RunPhase::Approach);
@@ -91,23 +99,19 @@ TEST(LoopRunner, RunsTheApproachThenTheTrajectoryAndNumbersEverySample) {
   // The approach hands over where the trajectory starts: no jump at the handover, and the PID's
   // usual tracking error (tens of mm on the mismatched plant) throughout.
   double max_e = 0.0;
-  for (const RunLogRow& r : sink.rows) max_e = std::max(max_e, r.e_ee);
+  for (const RunLogRow& r : rows) max_e = std::max(max_e, r.e_ee);
   EXPECT_LT(max_e, 0.05);
-  EXPECT_LT(sink.rows[na].e_ee, 0.01);
+  EXPECT_LT(rows[na].e_ee, 0.01);
   EXPECT_FALSE(f.robot.braked());
 }
 
 TEST(LoopRunner, ABackendFaultEndsTheRunWithOneSafeStopAndKeepsTheRowsBeforeIt) {
   Fixture f;
-  place_at_start(f.robot, f.approach);
   FailingRobot failing(f.robot, 31);
-  RunProgram prog = f.program();
-  Rows sink(prog.total_samples());
-  SimulatedClock clock(f.robot, 0.02);
-  LoopRunner runner(f.p, failing, &f.robot, clock, sink);
-  EXPECT_EQ(runner.run(prog), LoopStatus::Faulted);
+  LoopRunner runner = f.runner(&failing);
+  EXPECT_EQ(runner.run(f.prog), LoopStatus::Faulted);
   EXPECT_STREQ(runner.stop_reason(), "robot fault while reading the state");
-  EXPECT_EQ(sink.rows.size(), 30u);
+  EXPECT_EQ(f.sink.rows.size(), 30u);
   EXPECT_EQ(failing.safe_stops, 1);
   EXPECT_TRUE(f.robot.braked());
   EXPECT_FALSE(runner.active());
@@ -118,13 +122,11 @@ TEST(LoopRunner, IdleTicksHoldThePoseWithoutRecordingSamples) {
   Vec4 x0;
   x0 << Vec2(-1.0, -0.8), Vec2::Zero();
   f.robot.reset(x0);
-  Rows sink(10);
-  SimulatedClock clock(f.robot, 0.02);
-  LoopRunner runner(f.p, f.robot, &f.robot, clock, sink);
+  LoopRunner runner = f.runner();
   HoldController hold(f.p, PidConfig{}, 0.02);
   hold.set_target(Vec2(-1.0, -0.8));
   for (int i = 0; i < 250; ++i) ASSERT_EQ(runner.tick(&hold, {}), LoopStatus::Running);
-  EXPECT_TRUE(sink.rows.empty());
+  EXPECT_TRUE(f.sink.rows.empty());
   // 5 s against gravity and the plant's mismatch: held within a few mrad (stiction keeps the
   // last of the error), where without the hold the arm falls away.
   EXPECT_LT((f.robot.true_angles() - Vec2(-1.0, -0.8)).norm(), 1e-2);
@@ -136,31 +138,23 @@ TEST(LoopRunner, IdleTicksHoldThePoseWithoutRecordingSamples) {
 
 TEST(LoopRunner, AStopRequestEndsTheProgramWithASafeStopBeforeTheNextSample) {
   Fixture f;
-  place_at_start(f.robot, f.approach);
-  RunProgram prog = f.program();
-  Rows sink(prog.total_samples());
-  SimulatedClock clock(f.robot, 0.02);
-  LoopRunner runner(f.p, f.robot, &f.robot, clock, sink);
+  LoopRunner runner = f.runner();
   std::stop_source stop;
-  runner.begin(prog);
+  runner.begin(f.prog);
   for (int i = 0; i < 10; ++i)
     ASSERT_EQ(runner.tick(nullptr, stop.get_token()), LoopStatus::Running);
   stop.request_stop();
   EXPECT_EQ(runner.tick(nullptr, stop.get_token()), LoopStatus::Stopped);
-  EXPECT_EQ(sink.rows.size(), 10u);
+  EXPECT_EQ(f.sink.rows.size(), 10u);
   EXPECT_TRUE(f.robot.braked());
 }
 
 TEST(LoopRunner, RunningAProgramAllocatesNothing) {
   Fixture f;
-  place_at_start(f.robot, f.approach);
-  RunProgram prog = f.program();
-  Rows sink(prog.total_samples());
-  SimulatedClock clock(f.robot, 0.02);
-  LoopRunner runner(f.p, f.robot, &f.robot, clock, sink);
+  LoopRunner runner = f.runner();
   HoldController hold(f.p, PidConfig{}, 0.02);
   test::AllocationCounter counter;
-  EXPECT_EQ(runner.run(prog), LoopStatus::Completed);
+  EXPECT_EQ(runner.run(f.prog), LoopStatus::Completed);
   hold.set_target(runner.last_measurement().q);
   for (int i = 0; i < 100; ++i) (void)runner.tick(&hold, {});
   EXPECT_EQ(counter.allocations(), 0u);
