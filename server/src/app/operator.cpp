@@ -344,6 +344,7 @@ struct Operator::Impl {
   std::mutex shutdown_mutex;
 
   void loop_main();
+  void post_end(const RunEnd& end);  // loop thread
   void writer_main();
   void planner_main();
   void publish_snapshot(Mode mode);
@@ -473,6 +474,12 @@ void Operator::Impl::publish_snapshot(Mode m) {
   snapshot.write(v);
 }
 
+void Operator::Impl::post_end(const RunEnd& end) {
+  // Never full in practice (one end per run; the writer drains them every 5 ms), but a run's end
+  // must not be lost: then the loop yields until there is room.
+  while (!ends.try_push(end)) std::this_thread::yield();
+}
+
 void Operator::Impl::loop_main() {
   ActiveRun* run = nullptr;
   std::stop_token token;
@@ -483,10 +490,8 @@ void Operator::Impl::loop_main() {
         if (braked) braked = robot.release() != control::RobotStatus::Ok;
         if (braked) {
           fault.store(true, std::memory_order_release);
-          if (!ends.try_push({next, control::LoopStatus::Faulted,
-                              "the robot refused to release its brakes", 0})) {
-            // The writer drains ends within milliseconds; 16 slots are never all in use.
-          }
+          post_end(
+              {next, control::LoopStatus::Faulted, "the robot refused to release its brakes", 0});
         } else {
           run = next;
           token = run->stop.get_token();
@@ -520,10 +525,7 @@ void Operator::Impl::loop_main() {
         braked = true;  // the runner brought the robot to a safe stop
         if (status == control::LoopStatus::Faulted) fault.store(true, std::memory_order_release);
       }
-      while (!ends.try_push({run, status, runner.stop_reason(), runner.run_samples()})) {
-        // Never full in practice (one end per run, drained at 100 Hz); a run end must not be lost.
-        std::this_thread::yield();
-      }
+      post_end({run, status, runner.stop_reason(), runner.run_samples()});
       run = nullptr;
       token = {};
     }
@@ -540,10 +542,8 @@ void Operator::Impl::loop_main() {
   // Shutdown: a moving robot is brought to a safe stop before the loop ends.
   if (run != nullptr) {
     robot.safe_stop();
-    while (!ends.try_push({run, control::LoopStatus::Stopped, "stopped: the server shut down",
-                           runner.run_samples()})) {
-      std::this_thread::yield();
-    }
+    post_end(
+        {run, control::LoopStatus::Stopped, "stopped: the server shut down", runner.run_samples()});
   }
   loop_exited.store(true, std::memory_order_release);
 }
