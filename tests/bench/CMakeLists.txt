@@ -15,6 +15,7 @@ target_link_libraries(armop-bench PRIVATE armop_app armop_control armop_planner 
 add_executable(armop-serve-bench serve_bench.cpp)
 target_link_libraries(armop-serve-bench PRIVATE armop_app PkgConfig::HTTPLIB
                       nlohmann_json::nlohmann_json armop_warnings)
+target_include_directories(armop-serve-bench PRIVATE ${PROJECT_SOURCE_DIR}/tests/support)
 target_compile_definitions(armop-serve-bench PRIVATE
   ARMOP_SOURCE_DIR="${PROJECT_SOURCE_DIR}" ARMOP_EXE="$<TARGET_FILE:armop>")
 add_dependencies(armop-serve-bench armop)

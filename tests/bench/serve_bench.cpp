@@ -9,11 +9,10 @@
 // than the API documents is reported with its status and body and the benchmark exits 1: a figure
 // measured around a misbehaving server would be a wrong figure.
 //
-// No armop header is included: the benchmark sees the server only as a client does. (Were one
-// included, it would go before httplib.h: httplib's <resolv.h> `_res` macro breaks Eigen.)
-#include <fcntl.h>
+// No armop library header is included: the benchmark sees the server only as a client does
+// (tests/support/serve_process.hpp only runs the executable). Were one included, it would go
+// before httplib.h: httplib's <resolv.h> `_res` macro breaks Eigen.
 #include <signal.h>
-#include <sys/wait.h>
 #include <unistd.h>
 
 // clang-format off
@@ -41,6 +40,8 @@
 #include <string>
 #include <thread>
 #include <vector>
+
+#include "serve_process.hpp"
 
 namespace {
 
@@ -80,109 +81,13 @@ std::string fmt(double v, int decimals = 1) {
   return buf;
 }
 
-std::string slurp(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::ostringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
-
 // ---------------------------------------------------------------------------------------------
 // The server process
 
-/// One `armop serve`: stdout drained by a thread through a pipe (so the server never blocks on a
-/// full pipe), the operator URL parsed from it; stderr to a file that error reports quote.
-class Server {
- public:
-  Server(const std::string& exe, const fs::path& scene, const fs::path& data) {
-    err_path_ = data.string() + "-stderr.txt";
-    int out[2];
-    if (pipe(out) != 0) throw BenchError("pipe() failed");
-    pid_ = fork();
-    if (pid_ < 0) throw BenchError("fork() failed");
-    if (pid_ == 0) {
-      dup2(out[1], STDOUT_FILENO);
-      const int fd = open(err_path_.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-      if (fd >= 0) dup2(fd, STDERR_FILENO);
-      close(out[0]);
-      close(out[1]);
-      const std::string s = scene.string(), d = data.string();
-      execl(exe.c_str(), exe.c_str(), "serve", "--port", "0", "--data", d.c_str(), "--scene",
-            s.c_str(), static_cast<char*>(nullptr));
-      _exit(127);
-    }
-    close(out[1]);
-    fd_ = out[0];
-    reader_ = std::thread([this] { read_loop(); });
-    std::unique_lock lock(mutex_);
-    // A bound only against a server that never comes up; startup takes well under a second.
-    cv_.wait_for(lock, 60s, [&] { return eof_ || port_ != 0; });
-    if (port_ == 0) {
-      const std::string out_text = output_;
-      lock.unlock();
-      stop(SIGKILL);
-      throw BenchError("armop serve did not print its operator URL; stdout: " + out_text +
-                       " stderr: " + slurp(err_path_));
-    }
-  }
-  Server(const Server&) = delete;
-  Server& operator=(const Server&) = delete;
-  ~Server() {
-    if (pid_ > 0) stop(SIGKILL);
-  }
+using armop::test::ServeProcess;
 
-  int port() const { return port_; }
-  const std::string& token() const { return token_; }
-
-  /// SIGTERM and wait: the exit code (0 is the documented clean stop), -1 if killed by a signal.
-  int stop(int sig = SIGTERM) {
-    if (pid_ <= 0) return exit_code_;
-    kill(pid_, sig);
-    int status = 0;
-    waitpid(pid_, &status, 0);
-    pid_ = -1;
-    reader_.join();
-    exit_code_ = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-    return exit_code_;
-  }
-  std::string stderr_text() const { return slurp(err_path_); }
-
- private:
-  void read_loop() {
-    char buf[4096];
-    while (true) {
-      const ssize_t n = read(fd_, buf, sizeof buf);
-      if (n <= 0) break;
-      std::lock_guard lock(mutex_);
-      output_.append(buf, static_cast<std::size_t>(n));
-      static const std::regex op(R"(operator URL http://127\.0\.0\.1:(\d+)/\?token=([0-9a-f]+))");
-      std::smatch m;
-      if (port_ == 0 && std::regex_search(output_, m, op)) {
-        token_ = m[2];
-        port_ = std::stoi(m[1]);
-      }
-      // The status line comes every 5 s into a pipe; keep only a tail for error messages.
-      if (port_ != 0 && output_.size() > 65536) output_.erase(0, output_.size() - 16384);
-      cv_.notify_all();
-    }
-    close(fd_);
-    std::lock_guard lock(mutex_);
-    eof_ = true;
-    cv_.notify_all();
-  }
-
-  pid_t pid_ = -1;
-  int fd_ = -1;
-  int exit_code_ = -1;
-  std::string err_path_;
-  std::thread reader_;
-  std::mutex mutex_;
-  std::condition_variable cv_;
-  std::string output_;
-  bool eof_ = false;
-  int port_ = 0;
-  std::string token_;
-};
+/// A bound only against a server that never comes up; startup takes well under a second.
+constexpr std::chrono::seconds kStartupBound{60};
 
 // ---------------------------------------------------------------------------------------------
 // HTTP helpers: every answer is checked against the status the API documents.
@@ -430,11 +335,11 @@ fs::path scene_for_rate(const Options& o, int rate, double scene_dt) {
 }
 
 double scene_dt_of(const Options& o, const fs::path& scene) {
-  Server s(o.exe, scene, o.work / "probe-data");
-  Api api{s.port(), s.token()};
+  ServeProcess s(o.exe, o.work / "probe-data", {"--scene", scene.string()}, kStartupBound);
+  Api api{s.port(), s.operator_token()};
   httplib::Client c = api.client();
   const double dt = get_json(c, api, "/api/scene").at("control").at("dt").get<double>();
-  if (const int code = s.stop(); code != 0) {
+  if (const int code = s.terminate(); code != 0) {
     throw BenchError("armop serve exited " + std::to_string(code) +
                      " on SIGTERM; stderr: " + s.stderr_text());
   }
@@ -481,8 +386,8 @@ RunFigures measure_run(const Options& o, const fs::path& scene, int rate, bool l
                   : "1 stream";
   const fs::path data = o.work / ("data-" + std::to_string(rate) + "hz-" +
                                   (loaded ? "loaded" : "alone") + "-" + std::to_string(rep));
-  Server server(o.exe, scene, data);
-  const Api api{server.port(), server.token()};
+  ServeProcess server(o.exe, data, {"--scene", scene.string()}, kStartupBound);
+  const Api api{server.port(), server.operator_token()};
   httplib::Client c = api.client();
 
   // The server must run the loop at the rate we claim to measure.
@@ -649,7 +554,7 @@ RunFigures measure_run(const Options& o, const fs::path& scene, int rate, bool l
     f.poll_p99_ms = pct(poller->latency_ms, 0.99);
   }
 
-  if (const int code = server.stop(); code != 0) {
+  if (const int code = server.terminate(); code != 0) {
     throw BenchError("armop serve exited " + std::to_string(code) +
                      " on SIGTERM; stderr: " + server.stderr_text());
   }
@@ -701,7 +606,7 @@ struct PageLoad {
 PageLoad measure_page(const Options& o) {
   PageLoad p;
   const fs::path data = o.work / "data-page";
-  Server server(o.exe, o.scene, data);
+  ServeProcess server(o.exe, data, {"--scene", o.scene.string()}, kStartupBound);
   httplib::Client c("127.0.0.1", server.port());
   c.set_tcp_nodelay(true);
 
@@ -747,7 +652,7 @@ PageLoad measure_page(const Options& o) {
       (mode == 0 ? p.identity_ms : mode == 1 ? p.browser_ms : p.fresh_ms).push_back(since_ms(t0));
     }
   }
-  if (const int code = server.stop(); code != 0) {
+  if (const int code = server.terminate(); code != 0) {
     throw BenchError("armop serve exited " + std::to_string(code) +
                      " on SIGTERM; stderr: " + server.stderr_text());
   }

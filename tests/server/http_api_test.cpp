@@ -5,17 +5,12 @@
 //
 // Waiting loops (plans finishing, runs producing samples) have generous bounds that only keep a
 // broken server from hanging the suite; no assertion depends on how fast anything is.
-#include <fcntl.h>
 #include <gtest/gtest.h>
 #include <httplib.h>
-#include <poll.h>
 #include <signal.h>
-#include <sys/wait.h>
-#include <unistd.h>
 
 #include <atomic>
 #include <chrono>
-#include <condition_variable>
 #include <filesystem>
 #include <mutex>
 #include <nlohmann/json.hpp>
@@ -26,6 +21,7 @@
 #include <vector>
 
 #include "cli_runner.hpp"
+#include "serve_process.hpp"
 
 namespace armop::test {
 namespace {
@@ -37,104 +33,6 @@ const std::string kP2P = R"({"from":[0.6,0.2],"to":[0.0,1.0636],"duration":10})"
 const std::string kRunLogHeader =
     "t,q1_des,q2_des,qd1_des,qd2_des,q1,q2,qd1,qd2,u1,u2,u1_ff,u2_ff,e_ee";
 const std::string kPlanCsvHeader = "t,q1,q2,qd1,qd2,qdd1,qdd2,u1_ff,u2_ff,x_ee,y_ee";
-
-/// One `armop serve` process: stdout read by a thread (so the pipe never fills), URL and tokens
-/// parsed from it.
-class ServeProcess {
- public:
-  explicit ServeProcess(const std::filesystem::path& data) : data_(data) {
-    int out[2];
-    if (pipe(out) != 0) throw std::runtime_error("pipe failed");
-    const std::string err = (data.parent_path() / (data.filename().string() + "-stderr.txt"));
-    pid_ = fork();
-    if (pid_ == 0) {
-      dup2(out[1], STDOUT_FILENO);
-      const int fd = open(err.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
-      if (fd >= 0) dup2(fd, STDERR_FILENO);
-      close(out[0]);
-      close(out[1]);
-      const std::string d = data.string();
-      execl(ARMOP_EXE, ARMOP_EXE, "serve", "--port", "0", "--data", d.c_str(),
-            static_cast<char*>(nullptr));
-      _exit(127);
-    }
-    close(out[1]);
-    fd_ = out[0];
-    reader_ = std::thread([this] { read_loop(); });
-    std::unique_lock lock(mutex_);
-    // Bound only against a server that never comes up.
-    cv_.wait_for(lock, 120s, [&] { return eof_ || !viewer_token_.empty(); });
-    if (viewer_token_.empty()) {
-      lock.unlock();
-      kill9();
-      throw std::runtime_error("armop serve did not print its URLs; stdout: " + output_ +
-                               " stderr: " + slurp(err));
-    }
-  }
-  ~ServeProcess() {
-    if (pid_ > 0) kill9();
-  }
-
-  int port() const { return port_; }
-  const std::string& operator_token() const { return operator_token_; }
-  const std::string& viewer_token() const { return viewer_token_; }
-  std::string output() {
-    std::lock_guard lock(mutex_);
-    return output_;
-  }
-
-  /// SIGTERM (or another signal) and wait; the exit code, -1 if killed by a signal.
-  int terminate(int sig = SIGTERM) {
-    kill(pid_, sig);
-    int status = 0;
-    waitpid(pid_, &status, 0);
-    pid_ = -1;
-    reader_.join();
-    return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  }
-  void kill9() {
-    if (pid_ <= 0) return;
-    terminate(SIGKILL);
-  }
-
- private:
-  void read_loop() {
-    char buf[4096];
-    while (true) {
-      const ssize_t n = read(fd_, buf, sizeof buf);
-      if (n <= 0) break;
-      std::lock_guard lock(mutex_);
-      output_.append(buf, static_cast<std::size_t>(n));
-      parse();
-      cv_.notify_all();
-    }
-    close(fd_);
-    std::lock_guard lock(mutex_);
-    eof_ = true;
-    cv_.notify_all();
-  }
-  void parse() {
-    static const std::regex op(R"(operator URL http://127\.0\.0\.1:(\d+)/\?token=([0-9a-f]+)\n)");
-    static const std::regex viewer(R"(viewer URL http://127\.0\.0\.1:\d+/\?token=([0-9a-f]+)\n)");
-    std::smatch m;
-    if (operator_token_.empty() && std::regex_search(output_, m, op)) {
-      port_ = std::stoi(m[1]);
-      operator_token_ = m[2];
-    }
-    if (viewer_token_.empty() && std::regex_search(output_, m, viewer)) viewer_token_ = m[1];
-  }
-
-  std::filesystem::path data_;
-  pid_t pid_ = -1;
-  int fd_ = -1;
-  std::thread reader_;
-  std::mutex mutex_;
-  std::condition_variable cv_;
-  std::string output_;
-  bool eof_ = false;
-  int port_ = 0;
-  std::string operator_token_, viewer_token_;
-};
 
 httplib::Headers bearer(const std::string& token) { return {{"Authorization", "Bearer " + token}}; }
 
@@ -163,7 +61,7 @@ class HttpApi : public ::testing::Test {
     start();
   }
   void start() {
-    server_ = std::make_unique<ServeProcess>(dir_ / "data");
+    server_ = std::make_unique<ServeProcess>(ARMOP_EXE, dir_ / "data");
     op_ = bearer(server_->operator_token());
     viewer_ = bearer(server_->viewer_token());
   }
