@@ -9,6 +9,10 @@
 //    hand them to the loop through a single-slot mailbox; read the snapshot; query the store.
 #include "armop/server/operator.hpp"
 
+#include <pthread.h>
+#include <sched.h>
+#include <sys/prctl.h>
+
 #include <algorithm>
 #include <array>
 #include <atomic>
@@ -16,6 +20,7 @@
 #include <cmath>
 #include <condition_variable>
 #include <cstdio>
+#include <cstring>
 #include <deque>
 #include <map>
 #include <mutex>
@@ -326,7 +331,8 @@ struct Operator::Impl {
   std::atomic<bool> loop_exited{false};
 
   // Runs: ownership stays here until the writer has recorded the end.
-  mutable std::mutex runs_mutex;  // callers and writer; never the loop
+  mutable std::mutex runs_mutex;  // callers and writer; the loop only before it starts ticking
+  std::string loop_scheduling;    // how the loop thread is scheduled (status)
   std::unique_ptr<ActiveRun> current;
   std::string last_stop_reason;
   std::map<std::string, double> run_max_e;  // live max e_ee per run id (writer)
@@ -480,7 +486,29 @@ void Operator::Impl::post_end(const RunEnd& end) {
   while (!ends.try_push(end)) std::this_thread::yield();
 }
 
+namespace {
+
+// The loop thread asks for what a real-time loop needs, and runs without it where the process may
+// not have it: SCHED_FIFO (above every normal thread, below the kernel's own real-time threads),
+// and a 1 us timer slack instead of the default 50 us, which otherwise delays every wake-up.
+std::string prepare_realtime_thread() {
+  ::prctl(PR_SET_TIMERSLACK, 1000UL, 0UL, 0UL, 0UL);
+  sched_param param{};
+  param.sched_priority = 40;
+  const int err = pthread_setschedparam(pthread_self(), SCHED_FIFO, &param);
+  return err == 0
+             ? "SCHED_FIFO priority 40"
+             : std::string("normal scheduling (SCHED_FIFO refused: ") + std::strerror(err) + ")";
+}
+
+}  // namespace
+
 void Operator::Impl::loop_main() {
+  {
+    const std::string sched = prepare_realtime_thread();
+    std::lock_guard<std::mutex> lock(runs_mutex);
+    loop_scheduling = sched;
+  }
   ActiveRun* run = nullptr;
   std::stop_token token;
   bool braked = scene.server.idle == "brake";
@@ -966,7 +994,13 @@ json Operator::Impl::status_doc() const {
     }
   }
   const double ticks = v[StateSnapshot::TICKS];
+  std::string scheduling;
+  {
+    std::lock_guard<std::mutex> lock(runs_mutex);
+    scheduling = loop_scheduling;
+  }
   json loop_doc{{"period", v[StateSnapshot::PERIOD]},
+                {"scheduling", scheduling},
                 {"ticks", static_cast<std::uint64_t>(ticks)},
                 {"missed_deadlines", static_cast<std::uint64_t>(v[StateSnapshot::MISSED])},
                 {"dropped_samples", static_cast<std::uint64_t>(v[StateSnapshot::DROPPED])},
