@@ -14,6 +14,7 @@ void register_commands(CLI::App& app, CommandList& commands) {
   register_simulate(app, commands);
   register_template(app, commands);
   register_serve(app, commands);
+  register_sweep(app, commands);
 }
 
 int run_reporting_failures(const char* command, const FlagNames& flags,

@@ -41,6 +41,7 @@ void register_info(CLI::App& app, CommandList& commands);
 void register_plan(CLI::App& app, CommandList& commands);
 void register_simulate(CLI::App& app, CommandList& commands);
 void register_template(CLI::App& app, CommandList& commands);
+void register_sweep(CLI::App& app, CommandList& commands);
 void register_serve(CLI::App& app, CommandList& commands);
 
 /// One command's translation of library field names (armop::Error::field, e.g. "duration") to
