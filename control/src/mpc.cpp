@@ -35,8 +35,8 @@ QpSettings qp_settings(const MpcConfig& cfg) {
 MpcController::MpcController(const RobotParams& model, const Trajectory& traj, const MpcConfig& cfg)
     : model_(model),
       cfg_(checked(cfg, traj)),
-      ltv_(model, traj, cfg.linearization),
-      est_(model, cfg.dt, cfg.estimator),
+      ltv_(with_friction_scaled(model, cfg.model_friction_scale), traj, cfg.linearization),
+      est_(with_friction_scaled(model, cfg.model_friction_scale), cfg.dt, cfg.estimator),
       solver_(2 * cfg.horizon, 6 * cfg.horizon, qp_settings(cfg)),
       N_(cfg.horizon),
       nw_(2 * cfg.horizon),

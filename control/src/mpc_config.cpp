@@ -68,6 +68,9 @@ std::optional<Problem> first_problem(const MpcConfig& c) {
     return problem("input_limit", "finite current limits > 0 A",
                    matrix_text(c.input_limit.transpose()));
   }
+  if (!(c.model_friction_scale >= 0.0) || !std::isfinite(c.model_friction_scale)) {
+    return problem("model_friction_scale", "a factor >= 0", c.model_friction_scale);
+  }
   if (c.qp_max_iterations < 1) {
     return problem("qp_max_iterations", "at least 1", c.qp_max_iterations);
   }
@@ -139,7 +142,7 @@ void MpcConfig::validate() const {
 MpcConfig load_mpc_config(const ConfigNode& n) {
   n.expect_only({"controller", "pid", "dt", "horizon", "Q", "R", "prediction", "input_limit",
                  "state_constraints", "state_estimate", "offset_free", "friction_linearization",
-                 "qp_max_iterations", "estimator", "cost_indexing"});
+                 "qp_max_iterations", "estimator", "cost_indexing", "model_friction_scale"});
   MpcConfig c;
   c.dt = n.positive_or("dt", c.dt);
   c.horizon = n.integer_or("horizon", c.horizon);
@@ -166,6 +169,7 @@ MpcConfig load_mpc_config(const ConfigNode& n) {
       n.choice_or("friction_linearization", {"exact", "dissipative"},
                   c.linearization.dissipative_friction ? "dissipative" : "exact") == "dissipative";
   c.qp_max_iterations = n.integer_or("qp_max_iterations", c.qp_max_iterations);
+  c.model_friction_scale = n.number_or("model_friction_scale", c.model_friction_scale);
   c.printed_cost_indexing =
       n.choice_or("cost_indexing", {"shifted", "printed"},
                   c.printed_cost_indexing ? "printed" : "shifted") == "printed";

@@ -63,13 +63,8 @@ PlantConfig load_plant_config(const ConfigNode& n) {
 }
 
 RobotParams plant_truth(const RobotParams& model, const PlantConfig& cfg) {
-  RobotParams t = model;
+  RobotParams t = with_friction_scaled(model, cfg.friction_scale);
   t.payload = model.payload + cfg.payload;
-  for (FrictionParams& f : t.friction) {
-    f.a1 *= cfg.friction_scale;
-    f.a2 *= cfg.friction_scale;
-    f.a4 *= cfg.friction_scale;
-  }
   t.motor_constant *= cfg.motor_constant_scale;
   return t;
 }

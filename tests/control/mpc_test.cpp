@@ -338,6 +338,25 @@ std::string error_of(const MpcConfig& cfg, const Trajectory& traj) {
   return "";
 }
 
+// The friction the MPC assumes is the model's with its eq. 3 torques scaled: a scale of 1 is the
+// model itself (same LTV tables), and the scaled model's linearization equals a linearization of
+// with_friction_scaled (second construction of the same model).
+TEST(Mpc, ModelFrictionScaleLinearizesTheScaledModel) {
+  Fixture f;
+  MpcConfig c;
+  const MpcController same(f.p, f.traj, c);
+  const LtvModel nominal(f.p, f.traj, c.linearization);
+  c.model_friction_scale = 0.6;
+  const MpcController scaled(f.p, f.traj, c);
+  const LtvModel reference(with_friction_scaled(f.p, 0.6), f.traj, c.linearization);
+  for (std::size_t k : {0ul, 100ul, 300ul}) {
+    EXPECT_EQ(same.ltv_model().at(k).A_d, nominal.at(k).A_d);
+    EXPECT_EQ(scaled.ltv_model().at(k).A_d, reference.at(k).A_d);
+    EXPECT_EQ(scaled.ltv_model().at(k).c_d, reference.at(k).c_d);
+  }
+  EXPECT_NE(scaled.ltv_model().at(100).A_d, nominal.at(100).A_d);
+}
+
 TEST(MpcConfig, ValidationNamesTheKeyWithExpectedAndActual) {
   Fixture f;
   MpcConfig c;
@@ -406,6 +425,10 @@ TEST(MpcConfig, LoadsTheControlSectionAndRejectsBadValuesAtTheirLine) {
   EXPECT_DOUBLE_EQ(c.estimator.acceleration_noise, 3.0);
   const MpcConfig d = load("control: {}\n");
   EXPECT_EQ(d.horizon, MpcConfig{}.horizon);
+  EXPECT_EQ(d.model_friction_scale, 1.0);
+  EXPECT_EQ(load("control:\n  model_friction_scale: 0.6\n").model_friction_scale, 0.6);
+  EXPECT_NE(load_error("control:\n  model_friction_scale: -1\n").find("model_friction_scale"),
+            std::string::npos);
 
   const std::string r_bad = load_error("control:\n  horizon: 5\n  R: [1, -1]\n");
   EXPECT_NE(r_bad.find("scene.yaml:3"), std::string::npos) << r_bad;

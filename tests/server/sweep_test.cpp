@@ -8,6 +8,7 @@
 #include <cmath>
 #include <fstream>
 #include <set>
+#include <sstream>
 
 #include "armop/model/error.hpp"
 #include "cli_runner.hpp"
@@ -163,6 +164,44 @@ TEST(CliSweep, ShardedRunsMergeIntoTheUnshardedCsvAndBadUsageExitsTwo) {
   EXPECT_EQ(test::run_armop(common + "--box payload=2:1 --out x.csv", dir).exit_code, 2);
   EXPECT_EQ(test::run_armop("sweep " + scene + " --out x.csv", dir).exit_code, 2);
   EXPECT_FALSE(fs::exists(dir / "x.csv"));
+}
+
+// The robust variant holds the arm on plants of the box where the default MPC loses it: the
+// box's corners and a seeded sample, scenario 2 (the default diverges on heavy, greasy plants).
+TEST(CliSweep, RobustSceneLosesNoPlantWhereTheDefaultSceneLosesSome) {
+  const fs::path dir = test::scratch_dir("cli_sweep_robust");
+  const std::string traj = (dir / "s2.csv").string();
+  ASSERT_EQ(test::run_armop("plan --from 0.6,0.2 --to 0.0,1.0636 --duration 10 --out " + traj, dir)
+                .exit_code,
+            0);
+  auto sweep = [&](const std::string& scene) {
+    const auto r =
+        test::run_armop("sweep --scene " + test::source_path(scene) + " --traj " + traj +
+                            " --plants 24 --corners --out " + (dir / "sweep.csv").string(),
+                        dir);
+    EXPECT_EQ(r.exit_code, 0) << r.err;
+    std::ifstream in(dir / "sweep.csv");
+    std::string line;
+    std::getline(in, line);
+    int diverged = 0, rows = 0;
+    double worst = 0.0;
+    while (std::getline(in, line)) {
+      ++rows;
+      diverged += line.back() == '1' ? 1 : 0;
+      std::vector<std::string> c;
+      std::istringstream cells(line);
+      for (std::string cell; std::getline(cells, cell, ',');) c.push_back(cell);
+      worst = std::max(worst, std::stod(c.at(7)));
+    }
+    EXPECT_EQ(rows, 24 + 64);
+    return std::make_pair(diverged, worst);
+  };
+  const auto [default_diverged, default_worst] = sweep("scenes/powercube-2dof/scene.yaml");
+  const auto [robust_diverged, robust_worst] = sweep("scenes/powercube-2dof/scene-robust.yaml");
+  EXPECT_GT(default_diverged, 0);
+  EXPECT_EQ(robust_diverged, 0);
+  EXPECT_LT(robust_worst, 25.0) << "mm";
+  EXPECT_LT(robust_worst, default_worst);
 }
 
 }  // namespace

@@ -74,6 +74,16 @@ void RobotParams::validate() const {
   require_positive("encoder.position_resolution", encoder_position_resolution);
 }
 
+RobotParams with_friction_scaled(const RobotParams& p, double s) {
+  RobotParams t = p;
+  for (FrictionParams& f : t.friction) {
+    f.a1 *= s;
+    f.a2 *= s;
+    f.a4 *= s;
+  }
+  return t;
+}
+
 RobotParams load_robot_params(const ConfigNode& n) {
   n.expect_only({"l0", "l1", "l2", "m1", "m2", "J1", "J2", "g", "payload", "gear_ratio",
                  "motor_constant", "friction", "position_limits_deg", "velocity_limit",

@@ -92,6 +92,10 @@ struct MpcConfig {
   /// Friction tangent in A: exact (eq. 18) or clamped to stay dissipative (linearization.hpp).
   LinearizationOptions linearization{.dissipative_friction = true};
   int qp_max_iterations = 200;  ///< active-set changes per solve before Fallback
+  /// Friction the prediction and the estimator assume, relative to the model's (eq. 3 torques
+  /// scaled). Below 1 the controller does not count on damping a greasier joint lacks; the
+  /// disturbance estimate absorbs the difference on a stiffer one. 1 = the model as it is.
+  double model_friction_scale = 1.0;
   /// Where the state terms of cost (22) sit. false (armop): l = k+1..k+N, every increment moves a
   /// weighted state. true (the paper, exactly as printed): l = k..k+N-1, i.e. the l = k term is a
   /// constant and the state at k+N carries no weight, so the last increment is weighted by R only.

@@ -57,6 +57,11 @@ struct RobotParams {
   void validate() const;
 };
 
+/// `p` with every friction torque of eq. 3 scaled by `s` >= 0 (the amplitudes a1, a2, a4; the
+/// Stribeck shape kept): a plant's greasier or stiffer joints, or a controller that assumes less
+/// friction than the nominal model.
+[[nodiscard]] RobotParams with_friction_scaled(const RobotParams& p, double s);
+
 /// Reads the `robot:` section of a scene; missing keys keep the defaults above, unknown keys and
 /// implausible values are errors (ConfigError with file, line and key).
 RobotParams load_robot_params(const ConfigNode& robot);
