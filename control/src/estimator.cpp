@@ -22,6 +22,7 @@ void EstimatorConfig::validate() const {
   positive("velocity_noise", velocity_noise);
   positive("acceleration_noise", acceleration_noise);
   if (disturbance) positive("disturbance_noise", disturbance_noise);
+  if (disturbance) positive("initial_disturbance", initial_disturbance);
   if (!(max_substep > 0.0) || max_substep > 0.05)
     bad("max_substep", max_substep, "0 < h <= 0.05 s");
 }
@@ -56,7 +57,10 @@ void StateEstimator::reset(const Vec4& x0) {
   P_.setZero();
   P_.topLeftCorner<4, 4>() = Rm_;
   // A disturbance of the order of the feed-forward currents is plausible before any evidence.
-  if (cfg_.disturbance) P_.bottomRightCorner<2, 2>() = Mat2::Identity();
+  if (cfg_.disturbance) {
+    P_.bottomRightCorner<2, 2>() =
+        Mat2::Identity() * (cfg_.initial_disturbance * cfg_.initial_disturbance);
+  }
 }
 
 void StateEstimator::predict(const Vec2& u, const Mat4& A_d, const Mat42& B_d) {

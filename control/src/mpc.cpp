@@ -1,5 +1,6 @@
 #include "armop/control/mpc.hpp"
 
+#include <Eigen/Cholesky>
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -76,7 +77,64 @@ MpcController::MpcController(const RobotParams& model, const Trajectory& traj, c
   bound_guess_.assign(static_cast<std::size_t>(nw_), QpActivity::Inactive);
   row_guess_.assign(static_cast<std::size_t>(m_), QpActivity::Inactive);
   plan_.setZero(nw_);
+  if (cfg.terminal_cost == TerminalCost::Riccati) build_riccati_table();
   reset();
+}
+
+namespace {
+
+using Mat62 = Eigen::Matrix<double, 6, 2>;
+
+// Augmented stage matrices of reference sample s (as in build_qp).
+void augmented(const LtvSample& s, Mat6& At, Mat62& Bt) {
+  At.setIdentity();
+  At.topLeftCorner<4, 4>() = s.A_d;
+  At.topRightCorner<4, 2>() = s.B_d;
+  Bt.topRows<4>() = s.B_d;
+  Bt.bottomRows<2>().setIdentity();
+}
+
+// One backward Riccati step P = Qt + A^T Pn A - A^T Pn B (R + B^T Pn B)^-1 B^T Pn A, in the
+// cost's units (stage cost |x|_Qt^2 + |z|_R^2).
+Mat6 riccati_step(const Mat6& A, const Mat62& B, const Mat6& Qt, const Mat2& R, const Mat6& Pn) {
+  const Mat62 PnB = Pn * B;
+  const Mat2 S = R + B.transpose() * PnB;
+  const Eigen::Matrix<double, 2, 6> G = PnB.transpose() * A;  // B^T Pn A
+  Mat6 P = Qt + A.transpose() * Pn * A - G.transpose() * S.llt().solve(G);
+  return 0.5 * (P + P.transpose());
+}
+
+}  // namespace
+
+void MpcController::build_riccati_table() {
+  // The reference ends at rest: its last sample's DARE solution is the cost-to-go after the
+  // end, found by iterating the Riccati map to a fixed point; then backward along the reference.
+  const std::size_t K = ltv_.size();
+  riccati_.assign(K, Mat6::Zero());
+  Mat6 A;
+  Mat62 B;
+  augmented(ltv_.at(K - 1), A, B);
+  Mat6 P = Qt_;
+  for (int it = 0; it < 100000; ++it) {
+    const Mat6 next = riccati_step(A, B, Qt_, cfg_.R, P);
+    const double change = (next - P).cwiseAbs().maxCoeff();
+    P = next;
+    if (change <= 1e-12 * std::max(1.0, P.cwiseAbs().maxCoeff())) break;
+  }
+  if (!P.allFinite()) {
+    throw std::invalid_argument(
+        "control.terminal_cost: riccati: the Riccati equation of the final sample has no finite "
+        "solution with these weights");
+  }
+  riccati_[K - 1] = P;
+  for (std::size_t i = K - 1; i-- > 0;) {
+    augmented(ltv_.at(i), A, B);
+    riccati_[i] = riccati_step(A, B, Qt_, cfg_.R, riccati_[i + 1]);
+  }
+}
+
+const Mat6& MpcController::riccati_cost_to_go(std::size_t i) const {
+  return riccati_[i < riccati_.size() ? i : riccati_.size() - 1];
 }
 
 void MpcController::reset() {
@@ -153,8 +211,9 @@ void MpcController::build_qp(std::size_t k, const Vec6& xi0, const Vec2& d_hat) 
     e.head<4>() -= ref_[j - 1];
     return Vec6(Q * e);
   };
-  P_[Nu] = Qt_last_;
-  lambda_[Nu] = gradient(Nu, Qt_last_);
+  const Mat6& P_end = riccati_.empty() ? Qt_last_ : riccati_cost_to_go(stage_sample(k, N_));
+  P_[Nu] = P_end;
+  lambda_[Nu] = gradient(Nu, P_end);
   for (std::size_t j = Nu - 1; j >= 1; --j) {
     Mat6 AtP;
     AtP.noalias() = At_[j].transpose() * P_[j + 1];

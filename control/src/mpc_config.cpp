@@ -114,6 +114,16 @@ const char* to_string(StateSource s) {
   return "unknown";
 }
 
+const char* to_string(TerminalCost t) {
+  switch (t) {
+    case TerminalCost::Stage:
+      return "stage";
+    case TerminalCost::Riccati:
+      return "riccati";
+  }
+  return "unknown";
+}
+
 MpcConfig MpcConfig::paper() {
   MpcConfig c;
   c.dt = 0.02;
@@ -130,6 +140,7 @@ MpcConfig MpcConfig::paper() {
   // The cost (22) read as the usual condensed form (state terms k+1..k+N). Read literally
   // (printed_cost_indexing) the paper's N = 5 is an N = 4 controller, which loses this plant.
   c.printed_cost_indexing = false;
+  c.terminal_cost = TerminalCost::Stage;
   return c;
 }
 
@@ -142,7 +153,7 @@ void MpcConfig::validate() const {
 MpcConfig load_mpc_config(const ConfigNode& n) {
   n.expect_only({"controller", "pid", "dt", "horizon", "Q", "R", "prediction", "input_limit",
                  "state_constraints", "state_estimate", "offset_free", "friction_linearization",
-                 "qp_max_iterations", "estimator", "cost_indexing", "model_friction_scale"});
+                 "qp_max_iterations", "estimator", "cost_indexing", "model_friction_scale", "terminal_cost"});
   MpcConfig c;
   c.dt = n.positive_or("dt", c.dt);
   c.horizon = n.integer_or("horizon", c.horizon);
@@ -173,9 +184,13 @@ MpcConfig load_mpc_config(const ConfigNode& n) {
   c.printed_cost_indexing =
       n.choice_or("cost_indexing", {"shifted", "printed"},
                   c.printed_cost_indexing ? "printed" : "shifted") == "printed";
+  c.terminal_cost = n.choice_or("terminal_cost", {"stage", "riccati"},
+                                to_string(c.terminal_cost)) == "riccati"
+                        ? TerminalCost::Riccati
+                        : TerminalCost::Stage;
   if (const std::optional<ConfigNode> e = n.optional_child("estimator")) {
     e->expect_only({"position_noise", "velocity_noise", "acceleration_noise", "disturbance_noise",
-                    "disturbance", "max_substep"});
+                    "disturbance", "max_substep", "initial_disturbance"});
     EstimatorConfig& ec = c.estimator;
     ec.position_noise = e->number_or("position_noise", ec.position_noise);
     ec.velocity_noise = e->number_or("velocity_noise", ec.velocity_noise);
@@ -183,6 +198,7 @@ MpcConfig load_mpc_config(const ConfigNode& n) {
     ec.disturbance_noise = e->number_or("disturbance_noise", ec.disturbance_noise);
     ec.disturbance = e->boolean_or("disturbance", ec.disturbance);
     ec.max_substep = e->number_or("max_substep", ec.max_substep);
+    ec.initial_disturbance = e->number_or("initial_disturbance", ec.initial_disturbance);
   }
   if (const std::optional<Problem> p = first_problem(c)) {
     const std::string estimator_prefix = "estimator.";

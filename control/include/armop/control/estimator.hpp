@@ -33,6 +33,9 @@ struct EstimatorConfig {
   double acceleration_noise = 0.5;  ///< unmodelled acceleration, white [rad/s^2 / sqrt(Hz)]
   double disturbance_noise = 2.0;   ///< random walk of d [A / sqrt(s)]
   bool disturbance = true;          ///< estimate d; false: d stays 0 (a velocity filter only)
+  /// Standard deviation of d before any measurement [A]. Large lets the first samples of a run
+  /// attribute an unexpected fall (a heavier tool) to d at once instead of over many periods.
+  double initial_disturbance = 1.0;
   double max_substep = 5e-3;        ///< RK4 step bound of the mean propagation [s]
 
   /// Throws std::invalid_argument naming the first implausible value (expected vs actual).

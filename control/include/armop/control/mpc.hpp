@@ -65,8 +65,15 @@ enum class StateSource {
   Kalman,   ///< the estimator's filtered state (position and velocity)
 };
 
+/// What weighs the predicted state at the horizon's end (stage N).
+enum class TerminalCost {
+  Stage,    ///< the stage weight Q, like every other stage (the paper's form)
+  Riccati,  ///< the LQR cost-to-go of the rest of the reference (see MpcController)
+};
+
 const char* to_string(Prediction p);
 const char* to_string(StateSource s);
+const char* to_string(TerminalCost t);
 
 /// MPC settings (scene section `control:`). Defaults are armop's tuned controller; paper() gives
 /// the paper's Section 6 settings.
@@ -96,6 +103,11 @@ struct MpcConfig {
   /// scaled). Below 1 the controller does not count on damping a greasier joint lacks; the
   /// disturbance estimate absorbs the difference on a stiffer one. 1 = the model as it is.
   double model_friction_scale = 1.0;
+  /// Stage: the state at k+N weighs Q like the others. Riccati: it weighs the cost-to-go of the
+  /// unconstrained LQR of the augmented LTV model along the rest of the reference (backward
+  /// Riccati recursion from the DARE of the final rest sample), so a short horizon acts like an
+  /// infinite one and stays stabilising.
+  TerminalCost terminal_cost = TerminalCost::Stage;
   /// Where the state terms of cost (22) sit. false (armop): l = k+1..k+N, every increment moves a
   /// weighted state. true (the paper, exactly as printed): l = k..k+N-1, i.e. the l = k term is a
   /// constant and the state at k+N carries no weight, so the last increment is weighted by R only.
@@ -113,7 +125,8 @@ struct MpcConfig {
 /// values are ConfigErrors at the key. Keys: dt, horizon, Q (4 diagonal entries), R (2),
 /// prediction (frozen | time_varying), input_limit [A, A], state_constraints, state_estimate
 /// (encoder | kalman), offset_free, friction_linearization (exact | dissipative),
-/// qp_max_iterations, cost_indexing (shifted | printed), estimator {position_noise, velocity_noise,
+/// qp_max_iterations, cost_indexing (shifted | printed), terminal_cost (stage | riccati),
+/// model_friction_scale, estimator {position_noise, velocity_noise,
 /// acceleration_noise, disturbance_noise, disturbance, max_substep}; `controller` and `pid` belong
 /// to the scene's other controllers and are accepted but not read here.
 MpcConfig load_mpc_config(const ConfigNode& control);
@@ -190,6 +203,10 @@ class MpcController final : public Controller {
   Eigen::Ref<const Eigen::MatrixXd> F() const;
   Eigen::Ref<const Eigen::VectorXd> lbA() const { return lbA_.head(m_); }
   Eigen::Ref<const Eigen::VectorXd> ubA() const { return ubA_.head(m_); }
+  /// Terminal weight the QP of a sample uses at stage N when terminal_cost is Riccati: the
+  /// cost-to-go matrix of reference sample i (6 x 6 on [dx; du]). Empty table otherwise.
+  const Mat6& riccati_cost_to_go(std::size_t i) const;
+  bool has_riccati_terminal() const { return !riccati_.empty(); }
   /// Free response xi_free(j), j = 0..N, of the last build_qp (w = 0).
   const Vec6& free_response(int j) const { return xi_free_[static_cast<std::size_t>(j)]; }
   /// The reference u_ref(j) the deviations of stage j refer to [A]: u_ff(k) frozen, u_ff(k+j)
@@ -201,6 +218,7 @@ class MpcController final : public Controller {
   using Mat26 = Eigen::Matrix<double, 2, 6>;
 
   std::size_t stage_sample(std::size_t k, int j) const;
+  void build_riccati_table();
   void shift_working_set();
   Vec2 fallback_input(std::size_t k) const;
 
@@ -226,6 +244,7 @@ class MpcController final : public Controller {
   std::vector<Vec6> lambda_;
   std::vector<Vec6> xi_free_;
   std::vector<Vec4> ref_;  // dx_des(j), j = 1..N (index j-1)
+  std::vector<Mat6> riccati_;  // LQR cost-to-go per reference sample (terminal_cost Riccati)
 
   Eigen::MatrixXd S_;     // 6N x 2N step responses: block (j-1, b) = S_{j,b}
   Eigen::MatrixXd F_in_;  // 2N x 2N input rows only (when state boxes are off)
