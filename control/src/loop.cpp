@@ -5,6 +5,7 @@
 #include <stdexcept>
 #include <thread>
 
+#include "armop/model/dynamics.hpp"
 #include "armop/model/kinematics.hpp"
 
 namespace armop::control {
@@ -107,14 +108,51 @@ void LoopRunner::begin(RunProgram& program) {
   run_k_ = 0;
   segment_started_ = false;
   stop_reason_ = "";
+  stopping_ = false;
+  missed_streak_ = 0;
   phase_ = program_ != nullptr ? program.segments.front().phase : RunPhase::Trajectory;
 }
 
 LoopStatus LoopRunner::end_program(LoopStatus status, const char* reason, bool safe_stop) {
   if (safe_stop) robot_.safe_stop();
   stop_reason_ = reason;
+  // A backend that can name its fault (after its stop sequence read why) says it better.
+  if (status == LoopStatus::Faulted && robot_.fault_reason()[0] != '\0') {
+    stop_reason_ = robot_.fault_reason();
+  }
   program_ = nullptr;
+  stopping_ = false;
   return status;
+}
+
+LoopStatus LoopRunner::begin_stop(LoopStatus status, const char* reason) {
+  if (!(policy_.duration > 0.0)) {
+    return end_program(status, reason, status != LoopStatus::Completed || policy_.stop_at_end);
+  }
+  stopping_ = true;
+  stop_status_ = status;
+  stop_reason_ = reason;
+  stop_u0_ = u_;
+  stop_ticks_ = std::max(1, static_cast<int>(std::ceil(policy_.duration / clock_.period() - 1e-9)));
+  stop_k_ = 0;
+  return LoopStatus::Running;
+}
+
+LoopStatus LoopRunner::stop_tick(bool read_ok) {
+  if (!read_ok) return end_program(LoopStatus::Faulted, "robot fault while reading the state", true);
+  ++stop_k_;
+  Vec2 u = Vec2::Zero();
+  if (policy_.mode == SafeStopPolicy::Mode::Hold) {
+    u = inverse_dynamics(model_, meas_.q, Vec2::Zero(), Vec2::Zero());
+  } else {
+    u = stop_u0_ * std::max(0.0, 1.0 - static_cast<double>(stop_k_) / stop_ticks_);
+  }
+  if (robot_.apply_currents(u) != RobotStatus::Ok) {
+    return end_program(LoopStatus::Faulted, "robot fault while applying currents", true);
+  }
+  u_ = u;
+  if (stop_k_ >= stop_ticks_) return end_program(stop_status_, stop_reason_, true);
+  return LoopStatus::Running;
 }
 
 LoopStatus LoopRunner::tick(Controller* idle, const std::stop_token& stop) {
@@ -122,8 +160,9 @@ LoopStatus LoopRunner::tick(Controller* idle, const std::stop_token& stop) {
     clock_.start();
     started_ = true;
   }
-  if (program_ != nullptr && stop.stop_requested()) {
-    return end_program(LoopStatus::Stopped, "stopped by request", true);
+  if (program_ != nullptr && !stopping_ && stop.stop_requested()) {
+    const LoopStatus s = begin_stop(LoopStatus::Stopped, "stopped by request");
+    if (s != LoopStatus::Running) return s;
   }
   const double lateness = clock_.wait_for_tick(tick_);
   const double t_woke = clock_.now();
@@ -144,8 +183,17 @@ LoopStatus LoopRunner::tick(Controller* idle, const std::stop_token& stop) {
     }
     return LoopStatus::Running;
   }
+  if (stopping_) return stop_tick(read_ok);
   if (!read_ok)
     return end_program(LoopStatus::Faulted, "robot fault while reading the state", true);
+  if (policy_.joint_limit_margin >= 0.0) {
+    const Vec2 ahead = meas_.q + meas_.qd * clock_.period();
+    const Vec2 lo = model_.q_min.array() + policy_.joint_limit_margin;
+    const Vec2 hi = model_.q_max.array() - policy_.joint_limit_margin;
+    if ((ahead.array() < lo.array()).any() || (ahead.array() > hi.array()).any()) {
+      return begin_stop(LoopStatus::Stopped, "a joint limit is about to be crossed");
+    }
+  }
 
   RunSegment& seg = program_->segments[segment_];
   if (!segment_started_) {
@@ -206,10 +254,18 @@ LoopStatus LoopRunner::tick(Controller* idle, const std::stop_token& stop) {
   const double t_done = clock_.now();
   row.t_io = (t_read - t_woke) + (t_done - t_stepped);
   // Missed: the sample's work ended after the next tick was due.
-  if (lateness + (t_done - t_woke) > clock_.period()) ++timing_.missed_deadlines;
+  if (lateness + (t_done - t_woke) > clock_.period()) {
+    ++timing_.missed_deadlines;
+    ++missed_streak_;
+  } else {
+    missed_streak_ = 0;
+  }
   if (!sink_.on_sample(row)) ++timing_.dropped_samples;
   ++run_k_;
   if (fault) return end_program(LoopStatus::Faulted, reason, true);
+  if (policy_.max_missed_deadlines > 0 && missed_streak_ >= policy_.max_missed_deadlines) {
+    return begin_stop(LoopStatus::Stopped, "deadline-miss streak: the loop fell behind its period");
+  }
 
   ++segment_k_;
   if (segment_k_ >= samples.size()) {
@@ -217,7 +273,8 @@ LoopStatus LoopRunner::tick(Controller* idle, const std::stop_token& stop) {
     segment_k_ = 0;
     segment_started_ = false;
     if (segment_ >= program_->segments.size()) {
-      result = end_program(LoopStatus::Completed, "", false);
+      result = policy_.stop_at_end ? begin_stop(LoopStatus::Completed, "")
+                                   : end_program(LoopStatus::Completed, "", false);
     } else {
       phase_ = program_->segments[segment_].phase;
     }

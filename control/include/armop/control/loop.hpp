@@ -135,6 +135,20 @@ struct LoopTiming {
   double last_step_time = 0.0, max_step_time = 0.0;  ///< controller step [s]
 };
 
+/// How a run ends when it must end (stop request, deadline-miss streak, a joint limit ahead) or,
+/// with stop_at_end, at the end of its trajectory: the currents ramp down to zero (Ramp) or hold
+/// the arm against gravity (Hold, the model's gravity current) for `duration`, then the backend's
+/// safe_stop() halts it (brakes). A backend fault always halts at once. The default policy is the
+/// loop's original behaviour: an immediate safe stop on a stop request, none at the end.
+struct SafeStopPolicy {
+  enum class Mode { Ramp, Hold };
+  Mode mode = Mode::Ramp;
+  double duration = 0.0;          ///< [s] before the halt; 0: halt at once
+  int max_missed_deadlines = 0;   ///< this many missed deadlines in a row stop the run; 0: never
+  double joint_limit_margin = -1.0;  ///< [rad]: stop when q + qd dt comes this close; < 0: off
+  bool stop_at_end = false;       ///< also halt (after the ramp/hold) at the trajectory's end
+};
+
 class LoopRunner {
  public:
   /// `model` is the controller's model (for the tool error of eq. 33). `truth` may be nullptr.
@@ -163,6 +177,9 @@ class LoopRunner {
   /// The clock's next tick index (ticks so far).
   std::uint64_t next_tick() const { return tick_; }
 
+  /// The safe-stop policy for the next programs (not during one).
+  void set_safe_stop(const SafeStopPolicy& policy) { policy_ = policy; }
+
   /// Switches the loop to a new period between programs: the clock restarts at the next tick
   /// (tick 0 then), so a run at its own period starts on a fresh time base. Not during a program.
   void retime(double period);
@@ -172,6 +189,9 @@ class LoopRunner {
 
  private:
   LoopStatus end_program(LoopStatus status, const char* reason, bool safe_stop);
+  // Ends now (duration 0) or starts the ramp/hold of the policy.
+  LoopStatus begin_stop(LoopStatus status, const char* reason);
+  LoopStatus stop_tick(bool read_ok);
 
   RobotParams model_;
   RobotBackend& robot_;
@@ -191,6 +211,12 @@ class LoopRunner {
   Vec2 u_ = Vec2::Zero();
   const char* stop_reason_ = "";
   LoopTiming timing_;
+  SafeStopPolicy policy_;
+  bool stopping_ = false;  // in the policy's ramp/hold
+  LoopStatus stop_status_ = LoopStatus::Stopped;
+  Vec2 stop_u0_ = Vec2::Zero();
+  int stop_ticks_ = 0, stop_k_ = 0;
+  int missed_streak_ = 0;
 };
 
 }  // namespace armop::control

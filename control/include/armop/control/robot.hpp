@@ -33,6 +33,9 @@ class RobotBackend {
   /// Releases a safe stop so that commands are accepted again (brakes off). Fault if the backend
   /// cannot (a latched hardware fault). Not called on the loop's thread while a run goes.
   [[nodiscard]] virtual RobotStatus release() = 0;
+  /// Why the backend faults, in words ("module 2: following error"), "" when it does not or
+  /// cannot say. Valid until the next call on the backend.
+  virtual const char* fault_reason() const { return ""; }
 };
 
 }  // namespace armop::control
