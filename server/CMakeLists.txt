@@ -5,7 +5,7 @@ file(GLOB ARMOP_APP_SOURCES CONFIGURE_DEPENDS src/*.cpp src/app/*.cpp src/http/*
 add_library(armop_app ${ARMOP_APP_SOURCES})
 target_include_directories(armop_app PUBLIC include)
 target_link_libraries(armop_app
-  PUBLIC armop_planner armop_control armop_vision armop_model
+  PUBLIC armop_planner armop_control armop_hardware armop_vision armop_model
   PRIVATE yaml-cpp nlohmann_json::nlohmann_json spdlog::spdlog PkgConfig::HTTPLIB SQLite::SQLite3
           armop_warnings)
 target_include_directories(armop_app SYSTEM PRIVATE ${OMPL_INCLUDE_DIRS})

@@ -20,6 +20,7 @@ armop_add_tests(model armop_model)
 armop_add_tests(planner armop_planner)
 armop_add_tests(control armop_control)
 armop_add_tests(vision armop_vision)
+armop_add_tests(hardware armop_hardware)
 armop_add_tests(server armop_app)
 
 # The CLI tests run the real executable.

@@ -19,6 +19,10 @@ check() {  # check <dir> <forbidden include prefixes...>
 check control/model planner control vision server
 check planner control vision server
 check vision control planner server
+# The hardware path (control/hardware) sits on control; the rest of control never includes it.
+check control/src hardware
+check control/include hardware
+check control/model hardware
 # control/ (outside control/model) may use the model only.
 hits=$(grep -rn --include='*.hpp' --include='*.cpp' -E '#include [<"]armop/(planner|vision|server)/' \
   "$root/control" 2>/dev/null)

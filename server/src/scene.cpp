@@ -3,6 +3,7 @@
 #include <Eigen/LU>
 #include <cmath>
 
+#include "armop/hardware/hardware_config.hpp"
 #include "armop/model/config_reader.hpp"
 
 #ifndef ARMOP_DEFAULT_SCENE
@@ -21,12 +22,14 @@ DrawingSettings load_drawing(const ConfigNode& n) {
 }
 
 PlanningSettings load_planning(const ConfigNode& n) {
-  n.expect_only({"tolerance", "min_sin_beta"});
+  n.expect_only({"tolerance", "min_sin_beta", "current_headroom"});
   PlanningSettings p;
   p.tolerance = n.positive_or("tolerance", p.tolerance);
   p.min_sin_beta = n.number_or("min_sin_beta", p.min_sin_beta);
   if (p.min_sin_beta < 0.0 || p.min_sin_beta >= 1.0)
     n.fail("min_sin_beta", "expected 0 <= value < 1");
+  p.current_headroom = n.positive_or("current_headroom", p.current_headroom);
+  if (p.current_headroom > 1.0) n.fail("current_headroom", "expected 0 < value <= 1");
   return p;
 }
 
@@ -66,9 +69,25 @@ ServerSettings load_server(const ConfigNode& n) {
   return s;
 }
 
+SafeStopSettings load_safe_stop(const ConfigNode& n) {
+  n.expect_only({"mode", "duration", "max_missed_deadlines", "joint_limit_margin_deg"});
+  SafeStopSettings s;
+  control::SafeStopPolicy& p = s.policy;
+  p.mode = n.choice_or("mode", {"ramp", "hold"}, "ramp") == "hold" ? control::SafeStopPolicy::Mode::Hold
+                                                                  : control::SafeStopPolicy::Mode::Ramp;
+  p.duration = n.number_or("duration", p.duration);
+  if (p.duration < 0.0 || p.duration > 5.0) n.fail("duration", "expected 0 <= value <= 5 s");
+  p.max_missed_deadlines = n.integer_or("max_missed_deadlines", p.max_missed_deadlines);
+  if (p.max_missed_deadlines < 0) n.fail("max_missed_deadlines", "expected >= 0 (0: never)");
+  const double margin_deg = n.number_or("joint_limit_margin_deg", p.joint_limit_margin * 180.0 / M_PI);
+  if (!(margin_deg < 45.0)) n.fail("joint_limit_margin_deg", "expected < 45 (negative: off)");
+  p.joint_limit_margin = margin_deg * M_PI / 180.0;
+  return s;
+}
+
 Scene from_root(const ConfigNode& root, std::string path) {
   root.expect_only({"name", "description", "robot", "plant", "drawing", "planning", "control",
-                    "camera", "server"});
+                    "camera", "server", "hardware", "safe_stop"});
   Scene s;
   s.path = std::move(path);
   s.name = root.string("name");
@@ -80,6 +99,8 @@ Scene from_root(const ConfigNode& root, std::string path) {
   if (auto c = root.optional_child("control")) s.control = load_control(*c);
   if (auto c = root.optional_child("camera")) s.camera = load_camera(*c);
   if (auto v = root.optional_child("server")) s.server = load_server(*v);
+  if (auto h = root.optional_child("hardware")) s.hardware = hardware::load_hardware_config(*h);
+  if (auto v = root.optional_child("safe_stop")) s.safe_stop = load_safe_stop(*v);
   return s;
 }
 

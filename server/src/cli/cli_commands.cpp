@@ -15,6 +15,8 @@ void register_commands(CLI::App& app, CommandList& commands) {
   register_template(app, commands);
   register_serve(app, commands);
   register_sweep(app, commands);
+  register_run(app, commands);
+  register_emulate(app, commands);
 }
 
 int run_reporting_failures(const char* command, const FlagNames& flags,

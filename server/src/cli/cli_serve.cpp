@@ -16,6 +16,7 @@
 #include "armop/server/operator.hpp"
 #include "armop/server/tokens.hpp"
 #include "cli_commands.hpp"
+#include "cli_signals.hpp"
 
 namespace armop::cli {
 namespace {
@@ -39,34 +40,6 @@ std::string url_host(const std::string& bind) {
   if (bind == "::" || bind == "[::]") return "[::1]";
   if (bind.find(':') != std::string::npos && bind.front() != '[') return "[" + bind + "]";
   return bind;
-}
-
-/// Blocks SIGINT and SIGTERM in this thread and, because threads inherit the mask, in every
-/// thread started after it (the loop, the writer, the HTTP pool), so that they are only ever
-/// taken by sigtimedwait() below: no work happens in a signal handler.
-sigset_t block_stop_signals() {
-  sigset_t set;
-  sigemptyset(&set);
-  sigaddset(&set, SIGINT);
-  sigaddset(&set, SIGTERM);
-  pthread_sigmask(SIG_BLOCK, &set, nullptr);
-  // A stream client that goes away must cost a failed write, not the process.
-  std::signal(SIGPIPE, SIG_IGN);
-  return set;
-}
-
-/// Waits up to `seconds` for SIGINT/SIGTERM; the signal number, or 0 on timeout.
-int wait_for_stop_signal(const sigset_t& set, double seconds) {
-  timespec timeout{};
-  timeout.tv_sec = static_cast<time_t>(seconds);
-  timeout.tv_nsec = static_cast<long>((seconds - static_cast<double>(timeout.tv_sec)) * 1e9);
-  while (true) {
-    const int sig = sigtimedwait(&set, nullptr, &timeout);
-    if (sig > 0) return sig;
-    if (errno == EAGAIN) return 0;
-    // EINTR: another signal (e.g. SIGWINCH) interrupted the wait; waiting again is good enough
-    // for a status line.
-  }
 }
 
 int run_serve(const ServeArgs& a) {

@@ -10,6 +10,7 @@
 #include "armop/control/baselines.hpp"
 #include "armop/control/mpc.hpp"
 #include "armop/control/simulated_robot.hpp"
+#include "armop/hardware/hardware_config.hpp"
 #include "armop/model/robot_params.hpp"
 
 namespace armop {
@@ -24,6 +25,9 @@ struct DrawingSettings {
 struct PlanningSettings {
   double tolerance = 1e-3;     ///< drawn-path deviation bound [m]
   double min_sin_beta = 0.05;  ///< near-singularity rejection for drawn paths
+  /// Fraction of the current limit the planned feed-forward may use (the rest is the
+  /// controller's), in (0, 1].
+  double current_headroom = 0.8;
 };
 
 /// Control-loop settings shared by every controller (scene section `control:`).
@@ -49,6 +53,13 @@ struct ServerSettings {
   std::string idle = "hold";
 };
 
+/// How runs on the terminal (`armop run`) end (scene section `safe_stop:`): see
+/// control::SafeStopPolicy. Keys: mode (ramp | hold), duration [s], max_missed_deadlines,
+/// joint_limit_margin_deg; runs always halt at the end of their trajectory.
+struct SafeStopSettings {
+  control::SafeStopPolicy policy{control::SafeStopPolicy::Mode::Ramp, 0.1, 5, 0.0174533, true};
+};
+
 struct Scene {
   std::string path;  ///< file it was loaded from ("" for text)
   std::string name;
@@ -60,6 +71,8 @@ struct Scene {
   ControlSettings control;
   std::optional<CameraSettings> camera;  ///< absent when the scene has no camera
   ServerSettings server;
+  hardware::HardwareConfig hardware;  ///< PowerCube modules and bus (section `hardware:`)
+  SafeStopSettings safe_stop;
 };
 
 /// Parses scene YAML; `source_name` names it in messages. Throws ConfigError.
