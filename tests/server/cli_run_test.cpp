@@ -1,0 +1,164 @@
+// armop run and armop emulate at the level a user touches them: the real executable, the run log
+// as armop simulate writes it, scenario 2 through the emulated modules against the in-process
+// simulation, an injected fault ending the run with its name, bad usage, and two processes on
+// loopback (armop emulate serving socketcand, armop run driving it).
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <sstream>
+#include <thread>
+
+#include "cli_runner.hpp"
+
+namespace armop::test {
+namespace {
+
+struct Log {
+  std::vector<std::string> header;
+  std::vector<std::vector<double>> rows;
+  double col(std::size_t r, const std::string& name) const {
+    for (std::size_t i = 0; i < header.size(); ++i) {
+      if (header[i] == name) return rows[r][i];
+    }
+    return NAN;
+  }
+};
+
+Log read_log(const std::string& path) {
+  Log log;
+  std::ifstream in(path);
+  std::string line;
+  std::getline(in, line);
+  std::stringstream hs(line);
+  for (std::string c; std::getline(hs, c, ',');) log.header.push_back(c);
+  while (std::getline(in, line)) {
+    std::stringstream ls(line);
+    std::vector<double> row;
+    for (std::string c; std::getline(ls, c, ',');) row.push_back(std::atof(c.c_str()));
+    log.rows.push_back(row);
+  }
+  return log;
+}
+
+// Tool position from the true angles, for the scene's link lengths (an independent copy of the
+// planar forward kinematics).
+std::pair<double, double> tool(double a, double b) {
+  return {0.35 * std::sin(a) + 0.4136 * std::sin(a + b), 0.30 + 0.35 * std::cos(a) + 0.4136 * std::cos(a + b)};
+}
+
+double max_tool_distance(const Log& x, const Log& y) {
+  double m = 0.0;
+  for (std::size_t r = 0; r < std::min(x.rows.size(), y.rows.size()); ++r) {
+    const auto p = tool(x.col(r, "q1_true"), x.col(r, "q2_true"));
+    const auto q = tool(y.col(r, "q1_true"), y.col(r, "q2_true"));
+    m = std::max(m, std::hypot(p.first - q.first, p.second - q.second));
+  }
+  return m;
+}
+
+double max_e(const Log& l) {
+  double m = 0.0;
+  for (std::size_t r = 0; r < l.rows.size(); ++r) m = std::max(m, l.col(r, "e_ee"));
+  return m;
+}
+
+class CliRun : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir = scratch_dir(::testing::UnitTest::GetInstance()->current_test_info()->name());
+    traj = (dir / "s2.csv").string();
+    ASSERT_EQ(run_armop("plan --from 0.6,0.2 --to 0.0,1.0636 --duration 10 --out " + traj, dir).exit_code, 0);
+  }
+  std::filesystem::path dir;
+  std::string traj;
+};
+
+TEST_F(CliRun, Scenario2ThroughTheEmulatedModulesMatchesTheInProcessSimulation) {
+  const std::string emu = (dir / "emu.csv").string(), sim = (dir / "sim.csv").string();
+  const CliResult e = run_armop("run --traj " + traj + " --backend emulated --virtual-time --out " + emu, dir);
+  ASSERT_EQ(e.exit_code, 0) << e.err;
+  EXPECT_NE(e.out.find("completed after 501 samples"), std::string::npos) << e.out;
+  const CliResult s = run_armop("simulate --traj " + traj + " --out " + sim, dir);
+  ASSERT_EQ(s.exit_code, 0) << s.err;
+  const Log le = read_log(emu), ls = read_log(sim);
+  EXPECT_EQ(le.header, ls.header);  // the log as armop simulate writes it
+  ASSERT_EQ(le.rows.size(), ls.rows.size());
+  // At 250 kbit/s the current reaches the plant ~3.5 ms after the measurement (wire time): the
+  // tracking error stays within 1 mm of the in-process simulation's.
+  EXPECT_LT(std::abs(max_e(le) - max_e(ls)), 1e-3);
+  // At 1 Mbit/s the I/O delay is a quarter: the tool path itself agrees within 1 mm.
+  const std::string scene = (dir / "fast.yaml").string();
+  std::ofstream(scene) << "extends: " << source_path("scenes/powercube-2dof/scene.yaml")
+                       << "\nhardware:\n  bitrate: 1000000\n";
+  const std::string fast = (dir / "fast.csv").string();
+  ASSERT_EQ(run_armop("run --scene " + scene + " --traj " + traj + " --backend emulated --virtual-time --out " + fast, dir).exit_code, 0);
+  EXPECT_LT(max_tool_distance(read_log(fast), ls), 1e-3);
+}
+
+TEST_F(CliRun, AnInjectedFaultEndsTheRunWithItsNameAndTheLogUpToIt) {
+  const std::string out = (dir / "log.csv").string();
+  const CliResult r = run_armop("run --traj " + traj +
+                                    " --backend emulated --virtual-time --fault following-error,module=2,after=3s --out " + out,
+                                dir);
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.err.find("faulted: module 2: following error"), std::string::npos) << r.err;
+  const Log l = read_log(out);
+  EXPECT_GT(l.rows.size(), 100U);
+  EXPECT_LT(l.rows.size(), 200U);
+}
+
+TEST_F(CliRun, BadUsageIsExitTwoAndWritesNothing) {
+  const std::string out = (dir / "log.csv").string();
+  for (const std::string& args : {std::string("--backend warp"), std::string("--backend socketcand:host"),
+                                  std::string("--backend emulated --fault explode"),
+                                  std::string("--backend socketcand:127.0.0.1:1 --virtual-time")}) {
+    const CliResult r = run_armop("run --traj " + traj + " " + args + " --out " + out, dir);
+    EXPECT_EQ(r.exit_code, 2) << args << ": " << r.err;
+    EXPECT_NE(r.err.find("--"), std::string::npos) << r.err;
+    EXPECT_FALSE(std::filesystem::exists(out));
+  }
+}
+
+TEST_F(CliRun, TwoProcessesOverSocketcandOnLoopback) {
+  const std::string scene = (dir / "scene.yaml").string();
+  std::ofstream(scene) << "extends: " << source_path("scenes/powercube-2dof/scene.yaml")
+                       << "\nhardware:\n  answer_timeout: 0.05\n";
+  const std::string short_traj = (dir / "short.csv").string();
+  ASSERT_EQ(run_armop("plan --from 0.6,0.2 --to 0.5,0.4 --duration 2 --out " + short_traj, dir).exit_code, 0);
+  const std::string emu_out = (dir / "emulate.txt").string();
+  const pid_t pid = ::fork();
+  if (pid == 0) {
+    const std::string cmd = std::string(ARMOP_EXE) + " emulate --scene " + scene + " --port 0 > " + emu_out;
+    ::execl("/bin/sh", "sh", "-c", ("exec " + cmd).c_str(), static_cast<char*>(nullptr));
+    ::_exit(127);
+  }
+  int port = 0;
+  for (int i = 0; i < 100 && port == 0; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    const std::string text = slurp(emu_out);
+    const auto at = text.find("port ");
+    if (at != std::string::npos) port = std::atoi(text.c_str() + at + 5);
+  }
+  ASSERT_GT(port, 0) << slurp(emu_out);
+  const std::string out = (dir / "log.csv").string();
+  const CliResult r = run_armop("run --scene " + scene + " --traj " + short_traj +
+                                    " --backend socketcand:127.0.0.1:" + std::to_string(port) + " --out " + out,
+                                dir);
+  ::kill(pid, SIGINT);
+  int status = 0;
+  ::waitpid(pid, &status, 0);
+  EXPECT_EQ(r.exit_code, 0) << r.out << r.err;
+  EXPECT_NE(r.out.find("socketcand 127.0.0.1"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("approach first"), std::string::npos) << r.out;  // the arm rested elsewhere
+  EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0);
+  EXPECT_NE(slurp(emu_out).find("1 clients served"), std::string::npos);
+  EXPECT_GT(read_log(out).rows.size(), 100U);
+}
+
+}  // namespace
+}  // namespace armop::test
