@@ -177,14 +177,6 @@ RunResult run_on_backend(const Scene& scene, const Trajectory& planned, const Ru
                                                         [d] { d->watchdog_halt(); });
     sink.set_watchdog(watchdog.get());
   }
-  if (hw) {
-    if (hw->driver().release() != control::RobotStatus::Ok) {
-      throw Error(ErrorKind::Conflict, "backend",
-                  std::string("the modules did not release: ") + hw->driver().fault_reason());
-    }
-  }
-  if (watchdog) watchdog->arm();
-
   // The status line, off the loop's thread.
   std::mutex m;
   std::condition_variable cv;
@@ -203,6 +195,22 @@ RunResult run_on_backend(const Scene& scene, const Trajectory& planned, const Ru
       }
     });
   }
+  // Released last, just before the first tick: from here the arm hangs on the loop's currents
+  // (thread start-up under mlockall takes milliseconds the arm would spend falling).
+  if (hw) {
+    if (hw->driver().release() != control::RobotStatus::Ok) {
+      {
+        std::lock_guard<std::mutex> lock(m);
+        done = true;
+      }
+      cv.notify_all();
+      if (status.joinable()) status.join();
+      throw Error(ErrorKind::Conflict, "backend",
+                  std::string("the modules did not release: ") + hw->driver().fault_reason());
+    }
+  }
+
+  if (watchdog) watchdog->arm();
   const control::LoopStatus st = runner.run(program, req.stop);
   if (watchdog) watchdog->disarm();
   {
