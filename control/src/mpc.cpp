@@ -161,7 +161,16 @@ Eigen::Ref<const Eigen::MatrixXd> MpcController::F() const {
   return F_in_;
 }
 
+Vec2 MpcController::reference_shift(const Vec2& d_hat) const {
+  return cfg_.disturbance_rejection == DisturbanceRejection::Feedforward ? Vec2(-d_hat)
+                                                                          : Vec2::Zero();
+}
+
 void MpcController::build_qp(std::size_t k, const Vec6& xi0, const Vec2& d_hat) {
+  // Feedforward: the reference inputs are u_ff - d_hat, so the disturbance is cancelled in the
+  // prediction and its compensation costs no increments; Predicted: it acts in the prediction.
+  const Vec2 shift = reference_shift(d_hat);
+  const Vec2 d_pred = d_hat + shift;
   const bool varying = cfg_.prediction == Prediction::TimeVarying;
   const LtvSample& s0 = ltv_.at(k);
 
@@ -173,7 +182,7 @@ void MpcController::build_qp(std::size_t k, const Vec6& xi0, const Vec2& d_hat) 
     At_[ju].topRightCorner<4, 2>() = s.B_d;
     Bt_[ju].topRows<4>() = s.B_d;
     Bt_[ju].bottomRows<2>().setIdentity();
-    ct_[ju].head<4>().noalias() = s.B_d * d_hat;
+    ct_[ju].head<4>().noalias() = s.B_d * d_pred;
     if (varying) ct_[ju].head<4>() += s.c_d;
     // Cost reference dx_des(j+1): the frozen form measures deviations from x_des(k).
     if (varying) {
@@ -245,7 +254,7 @@ void MpcController::build_qp(std::size_t k, const Vec6& xi0, const Vec2& d_hat) 
   for (int j = 1; j <= N_; ++j) {
     const auto ju = static_cast<std::size_t>(j);
     const LtvSample& sx = ltv_.at(stage_sample(k, j));
-    const Vec2 u_ref = ltv_.at(stage_sample(k, j - 1)).u_ff;
+    const Vec2 u_ref = ltv_.at(stage_sample(k, j - 1)).u_ff + shift;
     const Vec6& xf = xi_free_[ju];
     if (cfg_.state_constraints) {
       lbA_.segment<4>(6 * (j - 1)) = x_min_ - sx.x_des - xf.head<4>();
@@ -311,7 +320,8 @@ StepStatus MpcController::step(const JointState& meas, ControlTick& out) {
   Vec6 xi0;
   xi0.head<4>() = x_used_ - s0.x_des;
   const bool varying = cfg_.prediction == Prediction::TimeVarying;
-  const Vec2 u_prev_ref = varying && k > 0 ? ltv_.at(k - 1).u_ff : s0.u_ff;
+  const Vec2 shift = reference_shift(d_hat);
+  const Vec2 u_prev_ref = (varying && k > 0 ? ltv_.at(k - 1).u_ff : s0.u_ff) + shift;
   xi0.tail<2>() = u_prev_ - u_prev_ref;
 
   const double t_estimated = clock_now();
@@ -338,7 +348,7 @@ StepStatus MpcController::step(const JointState& meas, ControlTick& out) {
     Vec2 du = xi0.tail<2>();
     for (int j = 0; j < N_; ++j) {
       du += w.segment<2>(2 * j);
-      plan_.segment<2>(2 * j) = input_reference(k, j) + du;
+      plan_.segment<2>(2 * j) = input_reference(k, j) + shift + du;
     }
     u = plan_.head<2>();
     have_plan_ = true;

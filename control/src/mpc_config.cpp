@@ -124,6 +124,16 @@ const char* to_string(TerminalCost t) {
   return "unknown";
 }
 
+const char* to_string(DisturbanceRejection r) {
+  switch (r) {
+    case DisturbanceRejection::Predicted:
+      return "predicted";
+    case DisturbanceRejection::Feedforward:
+      return "feedforward";
+  }
+  return "unknown";
+}
+
 MpcConfig MpcConfig::paper() {
   MpcConfig c;
   c.dt = 0.02;
@@ -153,7 +163,8 @@ void MpcConfig::validate() const {
 MpcConfig load_mpc_config(const ConfigNode& n) {
   n.expect_only({"controller", "pid", "dt", "horizon", "Q", "R", "prediction", "input_limit",
                  "state_constraints", "state_estimate", "offset_free", "friction_linearization",
-                 "qp_max_iterations", "estimator", "cost_indexing", "model_friction_scale", "terminal_cost"});
+                 "qp_max_iterations", "estimator", "cost_indexing", "model_friction_scale", "terminal_cost",
+                 "disturbance_rejection"});
   MpcConfig c;
   c.dt = n.positive_or("dt", c.dt);
   c.horizon = n.integer_or("horizon", c.horizon);
@@ -188,6 +199,11 @@ MpcConfig load_mpc_config(const ConfigNode& n) {
                                 to_string(c.terminal_cost)) == "riccati"
                         ? TerminalCost::Riccati
                         : TerminalCost::Stage;
+  c.disturbance_rejection =
+      n.choice_or("disturbance_rejection", {"predicted", "feedforward"},
+                  to_string(c.disturbance_rejection)) == "feedforward"
+          ? DisturbanceRejection::Feedforward
+          : DisturbanceRejection::Predicted;
   if (const std::optional<ConfigNode> e = n.optional_child("estimator")) {
     e->expect_only({"position_noise", "velocity_noise", "acceleration_noise", "disturbance_noise",
                     "disturbance", "max_substep", "initial_disturbance"});

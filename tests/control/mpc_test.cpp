@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
 #include <Eigen/QR>
 #include <random>
 #include <string>
@@ -439,6 +440,134 @@ TEST(MpcConfig, LoadsTheControlSectionAndRejectsBadValuesAtTheirLine) {
   const std::string est_bad = load_error("control:\n  estimator:\n    velocity_noise: 0\n");
   EXPECT_NE(est_bad.find("velocity_noise"), std::string::npos) << est_bad;
   EXPECT_NE(est_bad.find("scene.yaml:3"), std::string::npos) << est_bad;
+}
+
+
+// ---------------------------------------------------------------------------------------------
+// Terminal cost and disturbance rejection (issue 8).
+
+namespace {
+
+// Holding one pose for `seconds`: every sample is the same rest point, so the LTV model is
+// time-invariant and the LQR cost-to-go is the DARE's solution everywhere.
+Trajectory rest_trajectory(const RobotParams& p, double seconds) {
+  const Vec2 q(0.4, -0.9);
+  return test::quintic_move(p, q, q, seconds, 0.02);
+}
+
+// The unconstrained minimiser of 1/2 w^T H w + w^T d: the first increment z_0.
+Vec2 unconstrained_first_move(const MpcController& mpc) {
+  const Eigen::VectorXd w = mpc.H().llt().solve(-mpc.d());
+  return w.head<2>();
+}
+
+}  // namespace
+
+// The terminal weight at rest must be a fixed point of the Riccati map of the augmented model
+// (the DARE, checked by its residual written out here), and the same at every rest sample.
+TEST(MpcTerminalCost, RiccatiCostToGoSolvesTheDareClosedForm) {
+  const RobotParams p;
+  const Trajectory traj = rest_trajectory(p, 4.0);
+  MpcConfig c;
+  c.terminal_cost = TerminalCost::Riccati;
+  const MpcController mpc(p, traj, c);
+  ASSERT_TRUE(mpc.has_riccati_terminal());
+  const LtvSample& s = mpc.ltv_model().at(0);
+  Mat6 A = Mat6::Identity();
+  A.topLeftCorner<4, 4>() = s.A_d;
+  A.topRightCorner<4, 2>() = s.B_d;
+  Eigen::Matrix<double, 6, 2> B;
+  B.topRows<4>() = s.B_d;
+  B.bottomRows<2>().setIdentity();
+  Mat6 Qt = Mat6::Zero();
+  Qt.topLeftCorner<4, 4>() = c.Q;
+  const Mat6& P = mpc.riccati_cost_to_go(0);
+  const Mat2 S = c.R + B.transpose() * P * B;
+  const Mat6 residual = Qt + A.transpose() * P * A -
+                        A.transpose() * P * B * S.inverse() * B.transpose() * P * A - P;
+  EXPECT_LT(residual.cwiseAbs().maxCoeff(), 1e-6 * P.cwiseAbs().maxCoeff());
+  EXPECT_LT((mpc.riccati_cost_to_go(100) - P).cwiseAbs().maxCoeff(),
+            1e-8 * P.cwiseAbs().maxCoeff());
+  // Positive definite: the cost-to-go of any state or input deviation is positive.
+  EXPECT_GT(Eigen::SelfAdjointEigenSolver<Mat6>(P).eigenvalues().minCoeff(), 0.0);
+}
+
+// With the cost-to-go as terminal weight a one-step horizon is the infinite-horizon controller:
+// its unconstrained first move equals that of a 150-step horizon with stage weights only
+// (a second method: the long horizon converges to the infinite one). The terminal weight is the
+// quadratic part of the cost-to-go; with feedforward rejection the disturbance leaves no affine
+// term in the prediction (at rest c_d vanishes too), so the two must agree.
+TEST(MpcTerminalCost, OneStepWithRiccatiEqualsLongHorizonSecondMethod) {
+  const RobotParams p;
+  const Trajectory traj = rest_trajectory(p, 8.0);
+  MpcConfig c;
+  c.state_constraints = false;
+  c.disturbance_rejection = DisturbanceRejection::Feedforward;
+  c.terminal_cost = TerminalCost::Riccati;
+  c.horizon = 1;
+  MpcController short_horizon(p, traj, c);
+  c.terminal_cost = TerminalCost::Stage;
+  c.horizon = 150;
+  MpcController long_horizon(p, traj, c);
+  Vec6 xi0;
+  xi0 << 0.01, -0.02, 0.05, 0.1, 0.2, -0.1;
+  const Vec2 d_hat(0.3, -0.2);
+  short_horizon.build_qp(10, xi0, d_hat);
+  long_horizon.build_qp(10, xi0, d_hat);
+  const Vec2 z_short = unconstrained_first_move(short_horizon);
+  const Vec2 z_long = unconstrained_first_move(long_horizon);
+  EXPECT_LT((z_short - z_long).norm(), 1e-4 * z_long.norm()) << z_short.transpose() << " vs "
+                                                             << z_long.transpose();
+  // Without the terminal weight a one-step horizon is a different (myopic) controller.
+  c.horizon = 1;
+  MpcController myopic(p, traj, c);
+  myopic.build_qp(10, xi0, d_hat);
+  EXPECT_GT((unconstrained_first_move(myopic) - z_long).norm(), 0.1 * z_long.norm());
+}
+
+// Feedforward rejection shifts the reference inputs by -d_hat: its QP equals the QP of the
+// predicted form without a disturbance (same H and gradient), with the input boxes moved by
+// +d_hat (u = u_ff - d_hat + du must stay in the box). A second construction of the same QP.
+TEST(MpcDisturbanceRejection, FeedforwardEqualsShiftedReferenceSecondConstruction) {
+  Fixture f;
+  MpcConfig c;
+  c.disturbance_rejection = DisturbanceRejection::Feedforward;
+  MpcController ff(f.p, f.traj, c);
+  c.disturbance_rejection = DisturbanceRejection::Predicted;
+  MpcController predicted(f.p, f.traj, c);
+  Vec6 xi0;
+  xi0 << 0.002, -0.001, 0.01, 0.02, 0.1, 0.05;
+  const Vec2 d_hat(0.8, -0.4);
+  ff.build_qp(120, xi0, d_hat);
+  predicted.build_qp(120, xi0, Vec2::Zero());
+  EXPECT_LT((ff.H() - predicted.H()).cwiseAbs().maxCoeff(), 1e-12 * ff.H().cwiseAbs().maxCoeff());
+  EXPECT_LT((ff.d() - predicted.d()).cwiseAbs().maxCoeff(), 1e-9 * ff.d().cwiseAbs().maxCoeff());
+  for (int j = 0; j < c.horizon; ++j) {
+    const Eigen::Index in = 6 * j + 4;  // the input rows of stage j
+    EXPECT_NEAR(ff.lbA()(in) - predicted.lbA()(in), d_hat(0), 1e-12);
+    EXPECT_NEAR(ff.ubA()(in + 1) - predicted.ubA()(in + 1), d_hat(1), 1e-12);
+    EXPECT_NEAR(ff.lbA()(6 * j), predicted.lbA()(6 * j), 1e-12);  // state rows unchanged
+  }
+  // The predicted form with the disturbance is a different QP.
+  predicted.build_qp(120, xi0, d_hat);
+  EXPECT_GT((ff.d() - predicted.d()).cwiseAbs().maxCoeff(), 1e-6);
+}
+
+TEST(MpcConfig, TerminalCostAndRejectionKeys) {
+  const MpcConfig d = load("control:\n  dt: 0.02\n");
+  EXPECT_EQ(d.terminal_cost, TerminalCost::Stage);
+  EXPECT_EQ(d.disturbance_rejection, DisturbanceRejection::Predicted);
+  const MpcConfig c = load(
+      "control:\n  terminal_cost: riccati\n  disturbance_rejection: feedforward\n"
+      "  estimator:\n    initial_disturbance: 5\n");
+  EXPECT_EQ(c.terminal_cost, TerminalCost::Riccati);
+  EXPECT_EQ(c.disturbance_rejection, DisturbanceRejection::Feedforward);
+  EXPECT_EQ(c.estimator.initial_disturbance, 5.0);
+  EXPECT_NE(load_error("control:\n  terminal_cost: lqr\n").find("terminal_cost"),
+            std::string::npos);
+  EXPECT_NE(load_error("control:\n  estimator:\n    initial_disturbance: 0\n")
+                .find("initial_disturbance"),
+            std::string::npos);
 }
 
 }  // namespace

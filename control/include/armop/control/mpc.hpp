@@ -75,6 +75,13 @@ const char* to_string(Prediction p);
 const char* to_string(StateSource s);
 const char* to_string(TerminalCost t);
 
+/// How the estimated input disturbance d_hat enters the MPC (with offset_free).
+enum class DisturbanceRejection {
+  Predicted,    ///< d_hat acts in the prediction; compensating it costs input increments
+  Feedforward,  ///< the reference inputs become u_ff - d_hat: compensated at once, unpenalised
+};
+const char* to_string(DisturbanceRejection r);
+
 /// MPC settings (scene section `control:`). Defaults are armop's tuned controller; paper() gives
 /// the paper's Section 6 settings.
 struct MpcConfig {
@@ -108,6 +115,9 @@ struct MpcConfig {
   /// Riccati recursion from the DARE of the final rest sample), so a short horizon acts like an
   /// infinite one and stays stabilising.
   TerminalCost terminal_cost = TerminalCost::Stage;
+  /// Predicted (R slows the compensation of a sudden disturbance, e.g. a heavier tool at the
+  /// start) or Feedforward (target shift: u_ref = u_ff - d_hat).
+  DisturbanceRejection disturbance_rejection = DisturbanceRejection::Predicted;
   /// Where the state terms of cost (22) sit. false (armop): l = k+1..k+N, every increment moves a
   /// weighted state. true (the paper, exactly as printed): l = k..k+N-1, i.e. the l = k term is a
   /// constant and the state at k+N carries no weight, so the last increment is weighted by R only.
@@ -126,6 +136,7 @@ struct MpcConfig {
 /// prediction (frozen | time_varying), input_limit [A, A], state_constraints, state_estimate
 /// (encoder | kalman), offset_free, friction_linearization (exact | dissipative),
 /// qp_max_iterations, cost_indexing (shifted | printed), terminal_cost (stage | riccati),
+/// disturbance_rejection (predicted | feedforward),
 /// model_friction_scale, estimator {position_noise, velocity_noise,
 /// acceleration_noise, disturbance_noise, disturbance, max_substep}; `controller` and `pid` belong
 /// to the scene's other controllers and are accepted but not read here.
@@ -218,6 +229,7 @@ class MpcController final : public Controller {
   using Mat26 = Eigen::Matrix<double, 2, 6>;
 
   std::size_t stage_sample(std::size_t k, int j) const;
+  Vec2 reference_shift(const Vec2& d_hat) const;
   void build_riccati_table();
   void shift_working_set();
   Vec2 fallback_input(std::size_t k) const;
