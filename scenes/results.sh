@@ -31,8 +31,17 @@ run() {  # run <label> <scene> <traj> <flags...>
   printf '| %s | %s | %s |\n' "$label" "${err:-failed}" "${u:-}"
 }
 
-table() {  # table <title> <scene> <traj>
-  local title=$1 sc=$2 traj=$3
+# armop's default until issue 8 (stage terminal weight, disturbance through the increments, the
+# model's friction, Q on velocities 10, R 1): every row but the last of each table runs on it, so
+# those rows stay as they were.
+legacy() {  # legacy <scene> [extra control lines...] (estimator keys last, indented)
+  local sc=$1; shift
+  variant "legacy" "$sc" "terminal_cost: stage" "disturbance_rejection: predicted" \
+    "model_friction_scale: 1.0" "$@"
+}
+
+table() {  # table <title> <scene> <traj> <legacy scene>
+  local title=$1 new=$2 traj=$3 sc=$4
   local q100 kf
   q100=$(variant q100 "$sc" "Q: [10000, 10000, 10, 10]" "state_estimate: encoder" "offset_free: false")
   kf=$(variant kf "$sc" "Q: [10000, 10000, 10, 10]" "state_estimate: kalman" "offset_free: false")
@@ -49,13 +58,20 @@ table() {  # table <title> <scene> <traj>
   run "mpc-varying (paper weights)" "$sc" "$traj" --controller mpc --paper --prediction varying
   run "+ Q x100" "$q100" "$traj" --controller mpc --prediction varying
   run "+ Kalman velocity" "$kf" "$traj" --controller mpc --prediction varying
-  run "+ offset-free = armop default" "$sc" "$traj" --controller mpc
+  run "+ offset-free (armop default before issue 8)" "$sc" "$traj" --controller mpc
+  run "+ Riccati terminal cost, d feedforward, robust tuning = armop default" "$new" "$traj" --controller mpc
 }
 
-table "Scenario 1: drawn path, 20 ms" "$scene/scene.yaml" "$work/s1.csv"
-table "Scenario 2: point to point, 20 ms" "$scene/scene.yaml" "$work/s2.csv"
-table "Scenario 2 at 200 ms (scene-200ms.yaml)" "$scene/scene-200ms.yaml" "$work/s2.csv"
-table "Scenario 1, joint-1 current limited (scene-tight-current.yaml)" "$scene/scene-tight-current.yaml" "$work/s1.csv"
+legacy20=$(legacy "$scene/scene.yaml" "Q: [10000, 10000, 10, 10]" "R: [1, 1]" \
+  "estimator:" "  initial_disturbance: 1.0")
+legacy200=$(legacy "$scene/scene-200ms.yaml" "R: [0.3, 0.3]" \
+  "estimator:" "  initial_disturbance: 1.0" "  acceleration_noise: 5.0")
+legacy_tight=$(legacy "$scene/scene-tight-current.yaml" "Q: [10000, 10000, 10, 10]" "R: [1, 1]" \
+  "estimator:" "  initial_disturbance: 1.0")
+table "Scenario 1: drawn path, 20 ms" "$scene/scene.yaml" "$work/s1.csv" "$legacy20"
+table "Scenario 2: point to point, 20 ms" "$scene/scene.yaml" "$work/s2.csv" "$legacy20"
+table "Scenario 2 at 200 ms (scene-200ms.yaml)" "$scene/scene-200ms.yaml" "$work/s2.csv" "$legacy200"
+table "Scenario 1, joint-1 current limited (scene-tight-current.yaml)" "$scene/scene-tight-current.yaml" "$work/s1.csv" "$legacy_tight"
 echo
 echo "Ideal plant (no mismatch), scenario 2, 20 ms:"
 echo
@@ -63,4 +79,5 @@ echo "| controller | max / RMS error [mm] | max abs u [A] |"
 echo "|---|---|---|"
 run "mpc-frozen (paper)" "$scene/scene.yaml" "$work/s2.csv" --paper --prediction frozen --ideal-plant
 run "mpc-varying (paper weights)" "$scene/scene.yaml" "$work/s2.csv" --paper --prediction varying --ideal-plant
+run "armop default before issue 8" "$legacy20" "$work/s2.csv" --ideal-plant
 run "armop default" "$scene/scene.yaml" "$work/s2.csv" --ideal-plant

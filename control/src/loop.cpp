@@ -236,6 +236,8 @@ LoopStatus LoopRunner::tick(Controller* idle, const std::stop_token& stop) {
   row.t_estimate = tick.t_estimate;
   row.t_build = tick.t_build;
   row.t_solve = tick.t_solve;
+  row.has_disturbance = tick.has_disturbance;
+  row.disturbance = tick.disturbance;
   timing_.last_step_time = row.solve_time;
   timing_.max_step_time = std::max(timing_.max_step_time, row.solve_time);
 

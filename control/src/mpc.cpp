@@ -311,6 +311,10 @@ StepStatus MpcController::step(const JointState& meas, ControlTick& out) {
     }
   }
   x_used_ = cfg_.state_source == StateSource::Kalman ? est_.state() : y;
+  if (estimating && cfg_.estimator.disturbance) {
+    out.has_disturbance = true;
+    out.disturbance = est_.disturbance();
+  }
   const Vec2 d_hat = cfg_.offset_free ? est_.disturbance() : Vec2::Zero();
   if (!x_used_.allFinite() || !d_hat.allFinite()) return StepStatus::Error;
 

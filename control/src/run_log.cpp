@@ -34,6 +34,13 @@ void RunMetrics::add(const RunLogRow& r) {
   s_.fallback_steps += r.status == StepStatus::Fallback ? 1 : 0;
   s_.iterations_max = std::max(s_.iterations_max, r.iterations);
   sum_it_ += r.iterations;
+  if (r.has_disturbance) {
+    s_.disturbance_estimated = true;
+    s_.disturbance_final = r.disturbance;
+    s_.disturbance_max_abs = s_.disturbance_max_abs.cwiseMax(r.disturbance.cwiseAbs());
+    sum_d_ += r.disturbance;
+    ++n_d_;
+  }
   // Within capacity this never allocates; beyond it (a longer run than sized for) it grows.
   solve_times_.push_back(r.solve_time);
 }
@@ -45,6 +52,7 @@ RunSummary RunMetrics::summary() const {
     s.rms_e_ee = std::sqrt(sum_e_ / n_);
     s.rms_e_ee_true = std::sqrt(sum_e_true_ / n_);
     s.iterations_mean = sum_it_ / n_;
+    if (n_d_ > 0) s.disturbance_mean = sum_d_ / static_cast<double>(n_d_);
     std::vector<double>& t = sorted_;  // within capacity: no allocation
     t.assign(solve_times_.begin(), solve_times_.end());
     std::sort(t.begin(), t.end());

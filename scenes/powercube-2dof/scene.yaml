@@ -56,12 +56,20 @@ planning:
   min_sin_beta: 0.05    # drawn paths closer to a singularity (|sin beta| < 0.05) are rejected
 
 # The controller (armop's tuned defaults; `armop simulate --paper` gives the paper's settings).
+# Tuned for robustness with `armop sweep` over the plant-mismatch box of issue 8 (payload
+# 0..1.5 kg, friction x0.6..1.6, motor constant x0.85..1.1, joint offsets +-0.2 deg, I/O delay
+# 0..5 ms): max error <= 5 mm on scenarios 1 and 2 for every plant of the sample (README).
 control:
   dt: 0.02                       # controller period [s]
   controller: mpc                # mpc | pid | ff
   horizon: 5                     # N
-  Q: [10000, 10000, 10, 10]      # diag, on [alpha, beta, alpha_dot, beta_dot] (paper: 100, 100, 0.1, 0.1)
-  R: [1, 1]                      # diag, on input increments
+  Q: [10000, 10000, 3000, 3000]  # diag, on [alpha, beta, alpha_dot, beta_dot] (paper: 100, 100, 0.1, 0.1)
+  R: [1.5, 1.5]                  # diag, on input increments
+  terminal_cost: riccati         # stage N weighs the LQR cost-to-go: N = 5 acts like an infinite horizon
+  disturbance_rejection: feedforward  # u_ref = u_ff - d_hat: a heavier tool is compensated at once
+  model_friction_scale: 0.3      # the MPC counts on 0.3 x the model's friction; d absorbs the rest
+  estimator:
+    initial_disturbance: 10      # [A] std of d at the start: the first samples identify a payload
   prediction: time_varying       # frozen (the paper) | time_varying
   input_limit: [4.0, 4.0]        # [A]
   state_constraints: true        # joint position and velocity boxes (eq. 26)

@@ -290,7 +290,16 @@ std::string simulation_summary(const SimulationResult& r) {
       s.max_e_ee_true * 1e3, s.max_abs_u, s.constrained_steps, s.fallback_steps,
       s.solve_time_median * 1e6, s.solve_time_p99 * 1e6, s.solve_time_max * 1e6, s.iterations_mean,
       s.iterations_max);
-  return out + buf;
+  out += buf;
+  if (s.disturbance_estimated) {
+    std::snprintf(buf, sizeof buf,
+                  "\n  estimated input disturbance (what the model gets wrong): final %+.3f / "
+                  "%+.3f A, mean %+.3f / %+.3f A, max |d| %.3f / %.3f A",
+                  s.disturbance_final[0], s.disturbance_final[1], s.disturbance_mean[0],
+                  s.disturbance_mean[1], s.disturbance_max_abs[0], s.disturbance_max_abs[1]);
+    out += buf;
+  }
+  return out;
 }
 
 }  // namespace armop

@@ -126,7 +126,13 @@ json metrics_json(const control::RunSummary& s) {
               {"solve_time_p99", s.solve_time_p99},
               {"solve_time_max", s.solve_time_max},
               {"iterations_mean", s.iterations_mean},
-              {"iterations_max", s.iterations_max}};
+              {"iterations_max", s.iterations_max},
+              {"disturbance",
+               s.disturbance_estimated
+                   ? json{{"final", {s.disturbance_final[0], s.disturbance_final[1]}},
+                          {"mean", {s.disturbance_mean[0], s.disturbance_mean[1]}},
+                          {"max_abs", {s.disturbance_max_abs[0], s.disturbance_max_abs[1]}}}
+                   : json(nullptr)}};
 }
 
 // The run-log CSV columns as JSON rows, for the live stream and GET .../samples.
@@ -782,7 +788,19 @@ json plan_result_json(const planner::PlannedTrajectory& planned, const Scene& sc
                {"qdd_ratio", vec2_json(r.qdd_ratio)},
                {"u_ratio", vec2_json(r.u_ratio)},
                {"min_manipulability", r.min_manipulability},
-               {"samples_over_current_limit", r.samples_over_current_limit}};
+               {"samples_over_current_limit", r.samples_over_current_limit},
+               {"bound", r.bound},
+               {"bound_ratio", r.bound_ratio()},
+               {"timing", r.method == planner::TimingMethod::kNearOptimal ? "near_optimal"
+                                                                          : "waypoint_spline"},
+               {"current_headroom", r.current_headroom},
+               {"executed_deviation", r.executed_deviation},
+               {"drawing_deviation", r.drawing_deviation}};
+  json active = json::array();
+  for (const planner::LimitStretch& a : r.active_limits) {
+    active.push_back({{"t0", a.t0}, {"t1", a.t1}, {"limit", planner::to_string(a.limit)}});
+  }
+  summary["active_limits"] = std::move(active);
   json tool = json::array();
   json t = json::array(), q1 = json::array(), q2 = json::array(), qd1 = json::array(),
        qd2 = json::array(), u1 = json::array(), u2 = json::array();

@@ -151,6 +151,10 @@ export class History {
       ['solve p99 [ms]', (r) => (r.metrics || {}).solve_time_p99 * 1e3, 'low'],
       ['solve max [ms]', (r) => (r.metrics || {}).solve_time_max * 1e3, 'low'],
       ['iterations mean', (r) => (r.metrics || {}).iterations_mean, 'low'],
+      ['disturbance d1 final [A]', (r) => (((r.metrics || {}).disturbance || {}).final || [])[0], null],
+      ['disturbance d2 final [A]', (r) => (((r.metrics || {}).disturbance || {}).final || [])[1], null],
+      ['max |d| d1 / d2 [A]', (r) => { const d = ((r.metrics || {}).disturbance || {}).max_abs;
+        return d ? `${d[0].toFixed(3)} / ${d[1].toFixed(3)}` : '–'; }, null],
       ['steps', (r) => (r.metrics || {}).steps, null],
     ];
     const t = $('compare-table');

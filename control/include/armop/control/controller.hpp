@@ -29,6 +29,10 @@ struct ControlTick {
   /// Phase durations of the step [s], when the loop lent a StepClock (else 0): state estimation,
   /// QP build (condensing) and QP solve. Controllers without these phases leave them 0.
   double t_estimate = 0.0, t_build = 0.0, t_solve = 0.0;
+  /// The controller's estimate of the input disturbance d [A] (what its model gets wrong, as
+  /// motor current per joint), when it estimates one (has_disturbance).
+  bool has_disturbance = false;
+  Vec2 disturbance = Vec2::Zero();
 };
 
 /// A monotonic clock the loop lends to controllers for phase timing [s]. Allocation-free.

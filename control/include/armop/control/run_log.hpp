@@ -37,6 +37,9 @@ struct RunLogRow {
   double t_build = 0.0;            ///<   QP build (condensing),
   double t_solve = 0.0;            ///<   QP solve (0 for controllers without these phases)
   double t_io = 0.0;               ///< backend read + apply [s]
+  // In memory only (summary and live status; not a CSV column or a stored field).
+  bool has_disturbance = false;     ///< the controller estimates an input disturbance
+  Vec2 disturbance = Vec2::Zero();  ///< its estimate d [A]
 };
 
 struct RunSummary {
@@ -52,6 +55,11 @@ struct RunSummary {
   double solve_time_median = 0.0, solve_time_p99 = 0.0, solve_time_max = 0.0;  ///< [s]
   int iterations_max = 0;
   double iterations_mean = 0.0;
+  /// The controller's estimated input disturbance over the trajectory phase [A per joint]: what
+  /// the model gets wrong (a heavier tool, other friction, a weaker motor). Only when estimated.
+  bool disturbance_estimated = false;
+  Vec2 disturbance_final = Vec2::Zero(), disturbance_mean = Vec2::Zero(),
+       disturbance_max_abs = Vec2::Zero();
 };
 
 /// Accumulates the summary figures sample by sample (trajectory-phase samples only: the error of
@@ -68,6 +76,8 @@ class RunMetrics {
  private:
   std::size_t n_ = 0;
   double sum_e_ = 0.0, sum_e_true_ = 0.0, sum_it_ = 0.0;
+  std::size_t n_d_ = 0;
+  Vec2 sum_d_ = Vec2::Zero();
   RunSummary s_;
   std::vector<double> solve_times_;
   mutable std::vector<double> sorted_;
