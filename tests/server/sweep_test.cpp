@@ -166,42 +166,65 @@ TEST(CliSweep, ShardedRunsMergeIntoTheUnshardedCsvAndBadUsageExitsTwo) {
   EXPECT_FALSE(fs::exists(dir / "x.csv"));
 }
 
-// The robust variant holds the arm on plants of the box where the default MPC loses it: the
-// box's corners and a seeded sample, scenario 2 (the default diverges on heavy, greasy plants).
-TEST(CliSweep, RobustSceneLosesNoPlantWhereTheDefaultSceneLosesSome) {
-  const fs::path dir = test::scratch_dir("cli_sweep_robust");
-  const std::string traj = (dir / "s2.csv").string();
-  ASSERT_EQ(test::run_armop("plan --from 0.6,0.2 --to 0.0,1.0636 --duration 10 --out " + traj, dir)
+// Issue 8's bound through the CLI: over the box's 64 corners and a seeded sample of 16 plants,
+// the default scene's MPC stays within 5 mm on scenarios 1 and 2 and is never worse than pid + ff
+// on the same plant; at 200 ms (scene-200ms.yaml) scenario 2 loses no plant.
+struct SweepRows {
+  std::vector<double> max_e_mm;
+  int diverged = 0;
+};
+
+SweepRows read_sweep(const fs::path& csv) {
+  std::ifstream in(csv);
+  std::string line;
+  std::getline(in, line);
+  SweepRows r;
+  while (std::getline(in, line)) {
+    r.diverged += line.back() == '1' ? 1 : 0;
+    std::vector<std::string> c;
+    std::istringstream cells(line);
+    for (std::string cell; std::getline(cells, cell, ',');) c.push_back(cell);
+    r.max_e_mm.push_back(std::stod(c.at(7)));
+  }
+  return r;
+}
+
+TEST(CliSweep, DefaultControllerKeepsFiveMillimetresAndNeverLosesToPidOverTheBox) {
+  const fs::path dir = test::scratch_dir("cli_sweep_bound");
+  const std::string s1 = (dir / "s1.csv").string(), s2 = (dir / "s2.csv").string();
+  ASSERT_EQ(test::run_armop("plan --svg " + test::source_path("scenes/powercube-2dof/scenario1.svg") +
+                                " --path-id scenario1 --duration 10 --out " + s1,
+                            dir)
                 .exit_code,
             0);
-  auto sweep = [&](const std::string& scene) {
-    const auto r =
-        test::run_armop("sweep --scene " + test::source_path(scene) + " --traj " + traj +
-                            " --plants 24 --corners --out " + (dir / "sweep.csv").string(),
-                        dir);
+  ASSERT_EQ(test::run_armop("plan --from 0.6,0.2 --to 0.0,1.0636 --duration 10 --out " + s2, dir)
+                .exit_code,
+            0);
+  auto sweep = [&](const std::string& scene, const std::string& traj, const std::string& flags) {
+    const fs::path out = dir / "sweep.csv";
+    const auto r = test::run_armop("sweep --scene " + test::source_path(scene) + " --traj " + traj +
+                                       " --plants 16 --seed 3 --corners " + flags + " --out " +
+                                       out.string(),
+                                   dir);
     EXPECT_EQ(r.exit_code, 0) << r.err;
-    std::ifstream in(dir / "sweep.csv");
-    std::string line;
-    std::getline(in, line);
-    int diverged = 0, rows = 0;
-    double worst = 0.0;
-    while (std::getline(in, line)) {
-      ++rows;
-      diverged += line.back() == '1' ? 1 : 0;
-      std::vector<std::string> c;
-      std::istringstream cells(line);
-      for (std::string cell; std::getline(cells, cell, ',');) c.push_back(cell);
-      worst = std::max(worst, std::stod(c.at(7)));
-    }
-    EXPECT_EQ(rows, 24 + 64);
-    return std::make_pair(diverged, worst);
+    SweepRows rows = read_sweep(out);
+    EXPECT_EQ(rows.max_e_mm.size(), 16u + 64u);
+    return rows;
   };
-  const auto [default_diverged, default_worst] = sweep("scenes/powercube-2dof/scene.yaml");
-  const auto [robust_diverged, robust_worst] = sweep("scenes/powercube-2dof/scene-robust.yaml");
-  EXPECT_GT(default_diverged, 0);
-  EXPECT_EQ(robust_diverged, 0);
-  EXPECT_LT(robust_worst, 25.0) << "mm";
-  EXPECT_LT(robust_worst, default_worst);
+  const std::string scene = "scenes/powercube-2dof/scene.yaml";
+  for (const std::string& traj : {s1, s2}) {
+    const SweepRows mpc = sweep(scene, traj, "");
+    const SweepRows pid = sweep(scene, traj, "--controller pid");
+    EXPECT_EQ(mpc.diverged, 0) << traj;
+    ASSERT_EQ(mpc.max_e_mm.size(), pid.max_e_mm.size());
+    for (std::size_t i = 0; i < mpc.max_e_mm.size(); ++i) {
+      EXPECT_LE(mpc.max_e_mm[i], 5.0) << traj << " plant " << i;
+      EXPECT_LE(mpc.max_e_mm[i], pid.max_e_mm[i]) << traj << " plant " << i;
+    }
+  }
+  const SweepRows slow = sweep("scenes/powercube-2dof/scene-200ms.yaml", s2, "");
+  EXPECT_EQ(slow.diverged, 0);
+  for (double e : slow.max_e_mm) EXPECT_LT(e, 250.0);
 }
 
 }  // namespace
