@@ -103,7 +103,40 @@ void piece_peaks(const CubicPiece& piece, Eigen::Vector2d& qd_peak, Eigen::Vecto
   }
 }
 
+double segment_utilisation(const SplineSolver& solver, const JointLimits& limits,
+                           std::vector<double>& per_segment) {
+  std::fill(per_segment.begin(), per_segment.end(), 0.0);
+  Eigen::Vector2d qd_peak;
+  Eigen::Vector2d qdd_peak;
+  const auto& pieces = solver.pieces();
+  for (std::size_t p = 0; p < pieces.size(); ++p) {
+    piece_peaks(pieces[p], qd_peak, qdd_peak);
+    const double u = std::max(qd_peak.cwiseQuotient(limits.qd_max).maxCoeff(),
+                              std::sqrt(qdd_peak.cwiseQuotient(limits.qdd_max).maxCoeff()));
+    double& seg = per_segment[solver.segment_of_piece(p)];
+    seg = std::max(seg, u);
+  }
+  return *std::max_element(per_segment.begin(), per_segment.end());
+}
+
 }  // namespace detail
+
+JointSpline stretched_in_time(const JointSpline& spline, double factor) {
+  if (!std::isfinite(factor) || !(factor > 0.0)) {
+    throw std::invalid_argument("stretched_in_time: factor must be finite and > 0, got " +
+                                std::to_string(factor));
+  }
+  std::vector<CubicPiece> pieces = spline.pieces();
+  for (CubicPiece& p : pieces) {
+    p.duration *= factor;
+    p.coeffs.col(1) /= factor;
+    p.coeffs.col(2) /= factor * factor;
+    p.coeffs.col(3) /= factor * factor * factor;
+  }
+  std::vector<double> times = spline.waypoint_times();
+  for (double& t : times) t *= factor;
+  return JointSpline(std::move(pieces), std::move(times));
+}
 
 LimitUsage limit_usage(const JointSpline& spline, const JointLimits& limits) {
   detail::validate_limits(limits, "limit_usage");

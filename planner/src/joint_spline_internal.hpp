@@ -47,4 +47,11 @@ class SplineSolver {
   std::vector<CubicPiece> pieces_;
 };
 
+/// Utilisation max over joints and time of max(|qd_i| / qd_max_i, sqrt(|qdd_i| / qdd_max_i)) of
+/// every segment of the solver's last solve (exact, from the per-piece extrema) into
+/// `per_segment` (segment_count() entries); returns the largest. Degree -1 in the durations: the
+/// fastest feasible version of a duration shape T is T * utilisation(T).
+double segment_utilisation(const SplineSolver& solver, const JointLimits& limits,
+                           std::vector<double>& per_segment);
+
 }  // namespace armop::planner::detail

@@ -43,18 +43,7 @@ using detail::SplineSolver;
 double utilisation(SplineSolver& solver, const JointLimits& limits,
                    const std::vector<double>& durations, std::vector<double>& per_segment) {
   solver.solve(durations);
-  std::fill(per_segment.begin(), per_segment.end(), 0.0);
-  Eigen::Vector2d qd_peak;
-  Eigen::Vector2d qdd_peak;
-  const auto& pieces = solver.pieces();
-  for (std::size_t p = 0; p < pieces.size(); ++p) {
-    detail::piece_peaks(pieces[p], qd_peak, qdd_peak);
-    const double u = std::max(qd_peak.cwiseQuotient(limits.qd_max).maxCoeff(),
-                              std::sqrt(qdd_peak.cwiseQuotient(limits.qdd_max).maxCoeff()));
-    double& seg = per_segment[solver.segment_of_piece(p)];
-    seg = std::max(seg, u);
-  }
-  return *std::max_element(per_segment.begin(), per_segment.end());
+  return detail::segment_utilisation(solver, limits, per_segment);
 }
 
 double total(const std::vector<double>& durations) {

@@ -3,14 +3,18 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <iomanip>
+#include <limits>
+#include <sstream>
 #include <string>
 
 #include "armop/model/dynamics.hpp"
+#include "armop/planner/blended_path.hpp"
+#include "armop/planner/profile_spline.hpp"
+#include "drawn_path_internal.hpp"
 
 namespace armop::planner {
 namespace {
-
-constexpr double kTwoPi = 2.0 * RobotParams::kPi;
 
 JointLimits limits_of(const RobotParams& p) {
   JointLimits l;
@@ -25,6 +29,59 @@ void validate_timing(const TimingOptions& t) {
   if (!(t.dt > 0.0) || !std::isfinite(t.dt) || t.dt > 1.0) {
     throw PlanningError("controller period must be in (0, 1] s, got " + std::to_string(t.dt), "dt");
   }
+  if (!(t.current_headroom > 0.0) || t.current_headroom > 1.0) {
+    throw PlanningError("the current headroom must be in (0, 1] (a fraction of the motor's "
+                        "current limit), got " + std::to_string(t.current_headroom),
+                        "current_headroom", ErrorKind::InvalidRequest);
+  }
+}
+
+PathLimits path_limits(const RobotParams& model, const TimingOptions& timing) {
+  PathLimits l;
+  l.qd_max = model.qd_max;
+  l.qdd_max = model.qdd_max;
+  l.model = &model;
+  l.current_headroom = timing.current_headroom;
+  return l;
+}
+
+// Stretches of the sampled trajectory where one limit is nearly reached (>= 97 %).
+std::vector<LimitStretch> active_stretches(const RobotParams& model, const Trajectory& traj,
+                                           double headroom) {
+  constexpr double kActive = 0.97;
+  std::vector<ActiveLimit> label(traj.samples.size(), ActiveLimit::kNone);
+  for (std::size_t k = 0; k < traj.samples.size(); ++k) {
+    const TrajectorySample& s = traj.samples[k];
+    double best = kActive;
+    for (int j = 0; j < 2; ++j) {
+      const double ratios[3] = {std::abs(s.qd[j]) / model.qd_max[j],
+                                std::abs(s.qdd[j]) / model.qdd_max[j],
+                                std::abs(s.u_ff[j]) / (headroom * model.u_max[j])};
+      const ActiveLimit kinds[3] = {j == 0 ? ActiveLimit::kVelocity1 : ActiveLimit::kVelocity2,
+                                    j == 0 ? ActiveLimit::kAcceleration1
+                                           : ActiveLimit::kAcceleration2,
+                                    j == 0 ? ActiveLimit::kCurrent1 : ActiveLimit::kCurrent2};
+      for (int c = 0; c < 3; ++c) {
+        if (ratios[c] >= best) best = ratios[c], label[k] = kinds[c];
+      }
+    }
+  }
+  // A single sample between two equal neighbours takes their label (a blip, not a stretch).
+  for (std::size_t k = 1; k + 1 < label.size(); ++k) {
+    if (label[k - 1] == label[k + 1] && label[k] != label[k - 1]) label[k] = label[k - 1];
+  }
+  std::vector<LimitStretch> out;
+  for (std::size_t k = 0; k < label.size(); ++k) {
+    if (label[k] == ActiveLimit::kNone) continue;
+    const double t = traj.samples[k].t;
+    const double t_next = k + 1 < label.size() ? traj.samples[k + 1].t : t;
+    if (!out.empty() && out.back().limit == label[k] && k > 0 && label[k - 1] == label[k]) {
+      out.back().t1 = t_next;
+    } else {
+      out.push_back({t, t_next, label[k]});
+    }
+  }
+  return out;
 }
 
 JointSpline time_spline(const RobotParams& model, const std::vector<Vec2>& waypoints,
@@ -37,8 +94,10 @@ JointSpline time_spline(const RobotParams& model, const std::vector<Vec2>& waypo
 
 // Fills the report fields that depend only on the sampled trajectory and the spline.
 TrajectoryReport report_for(const RobotParams& model, const JointSpline& spline,
-                            const Trajectory& traj, std::size_t waypoints) {
+                            const Trajectory& traj, std::size_t waypoints, double headroom) {
   TrajectoryReport r;
+  r.current_headroom = headroom;
+  r.active_limits = active_stretches(model, traj, headroom);
   r.duration = traj.duration();
   r.waypoints = waypoints;
   r.samples = traj.samples.size();
@@ -53,20 +112,6 @@ TrajectoryReport report_for(const RobotParams& model, const JointSpline& spline,
     if (ratio.maxCoeff() > 1.0) ++r.samples_over_current_limit;
   }
   return r;
-}
-
-// Distance from p to the polyline vertices [first, last] (segments between them).
-double distance_to_polyline(const Vec2& p, const Polyline& line, std::size_t first,
-                            std::size_t last) {
-  double best = std::numeric_limits<double>::infinity();
-  for (std::size_t i = first; i < last; ++i) {
-    const Vec2 a = line[i], d = line[i + 1] - line[i];
-    const double len2 = d.squaredNorm();
-    const double s = len2 > 0.0 ? std::clamp((p - a).dot(d) / len2, 0.0, 1.0) : 0.0;
-    best = std::min(best, (a + s * d - p).norm());
-  }
-  if (first == last) best = (line[first] - p).norm();
-  return best;
 }
 
 // One planning call's view of the caller's PlanProgress. A step maps its own fraction [0, 1] onto
@@ -104,22 +149,98 @@ class ProgressRange {
 };
 
 // The tail every plan shares: sampling with u_ff (eq. 12), the limit check and the report.
-void sample_and_check(const RobotParams& model, PlannedTrajectory& out, double dt,
+void sample_and_check(const RobotParams& model, PlannedTrajectory& out, const TimingOptions& timing,
                       std::size_t waypoints, const ProgressRange& progress) {
   progress.report(0.0, "sampling");
-  out.trajectory = sample_spline(model, out.spline, dt);
+  out.trajectory = sample_spline(model, out.spline, timing.dt);
   progress.report(0.6, "checking limits");
   check_trajectory_limits(model, out.trajectory);
-  out.report = report_for(model, out.spline, out.trajectory, waypoints);
+  const TimingMethod method = out.report.method;
+  const double bound = out.report.bound;
+  out.report = report_for(model, out.spline, out.trajectory, waypoints, timing.current_headroom);
+  out.report.method = method;
+  out.report.bound = bound;
 }
 
+// The joint polyline through the waypoints as a path in joint space (s = joint-space distance),
+// at rest at every interior waypoint (a corner in joint space).
+JointPathSamples joint_polyline(const std::vector<Vec2>& waypoints, std::size_t per_leg) {
+  JointPathSamples path;
+  double s0 = 0.0;
+  for (std::size_t k = 0; k + 1 < waypoints.size(); ++k) {
+    const Vec2 d = waypoints[k + 1] - waypoints[k];
+    const double len = d.norm();
+    if (!(len > 0.0)) continue;
+    if (!path.s.empty()) path.rest.push_back(path.s.size() - 1);
+    for (std::size_t j = path.s.empty() ? 0 : 1; j <= per_leg; ++j) {
+      const double f = static_cast<double>(j) / static_cast<double>(per_leg);
+      path.s.push_back(s0 + f * len);
+      path.q.push_back(waypoints[k] + f * d);
+      path.dq.push_back(d / len);
+      path.ddq.push_back(Vec2::Zero());
+    }
+    s0 += len;
+  }
+  return path;
+}
+
+// Slows `spline` down uniformly until its feed-forward current is within the headroom; returns
+// the factor (1 if it already is).
+double current_stretch(const JointSpline& spline, const PathLimits& limits) {
+  double factor = 1.0;
+  for (int attempt = 0; attempt < 40; ++attempt) {
+    const double c = current_ratio(factor == 1.0 ? spline : stretched_in_time(spline, factor),
+                                   limits, 0.002);
+    if (c <= 1.0) return factor;
+    factor *= std::sqrt(c) * (1.0 + 1e-4);
+  }
+  throw PlanningError("the move needs more feed-forward current than the headroom allows even "
+                      "when slowed down (the arm's own weight); raise planning.current_headroom",
+                      "trajectory");
+}
+
+void throw_below_minimum(double minimum, double requested) {
+  std::ostringstream msg;
+  msg << std::setprecision(std::numeric_limits<double>::max_digits10)
+      << "the duration must be at least the minimum feasible duration " << minimum
+      << " s of this move within the joint velocity, acceleration and current limits, got "
+      << requested << " s";
+  throw Error(ErrorKind::Infeasible, "duration", msg.str());
+}
+
+// The waypoint spline (exact for two waypoints: its shape is fixed and only the scale is
+// chosen), slowed down uniformly where the current headroom needs it.
 PlannedTrajectory joint_waypoints(const RobotParams& model, const std::vector<Vec2>& waypoints,
                                   const TimingOptions& timing, const ProgressRange& progress) {
   validate_timing(timing);
   progress.report(0.0, "timing");
+  const PathLimits limits = path_limits(model, timing);
+  TimingOptions fastest = timing;
+  fastest.duration.reset();
+  fastest.time_scale = 1.0;
+  const JointSpline optimal = time_spline(model, waypoints, fastest);
+  progress.report(0.3, "current headroom");
+  const double stretch = current_stretch(optimal, limits);
+  const double minimum = optimal.duration() * stretch;
   PlannedTrajectory out;
-  out.spline = time_spline(model, waypoints, timing);
-  sample_and_check(model, out, timing.dt, waypoints.size(), progress.part(0.5, 1.0));
+  if (stretch == 1.0) {
+    out.spline = timing.duration || timing.time_scale != 1.0
+                     ? time_spline(model, waypoints, timing)
+                     : optimal;
+  } else {
+    if (timing.time_scale < 1.0 || !std::isfinite(timing.time_scale)) {
+      (void)time_spline(model, waypoints, timing);  // the same error as without the stretch
+    }
+    if (timing.duration && *timing.duration < minimum) throw_below_minimum(minimum, *timing.duration);
+    const double factor =
+        timing.duration ? *timing.duration / optimal.duration() : stretch * timing.time_scale;
+    out.spline = stretched_in_time(optimal, factor);
+  }
+  progress.report(0.4, "time-optimal bound");
+  const JointPathSamples line = joint_polyline(waypoints, 400);
+  if (line.s.size() >= 2) out.report.bound = time_optimal_profile(line, limits).duration();
+  out.report.method = TimingMethod::kWaypointSpline;
+  sample_and_check(model, out, timing, waypoints.size(), progress.part(0.5, 1.0));
   progress.report(1.0, "done");
   return out;
 }
@@ -169,76 +290,171 @@ PlannedTrajectory plan_point_to_point(const RobotParams& model, const Vec2& from
 
 namespace {
 
-// IK for every point on one branch, angles continuous (no 2 pi jumps), limits and singularity
-// checked. `index_base` maps to the operator's numbering of the resampled points.
+// IK for every resampled point on one branch, angles continuous (no 2 pi jumps), limits and
+// singularity checked; errors name the point by its index among the L.
 std::vector<Vec2> path_ik(const RobotParams& model, const Polyline& points,
                           const DrawnPathOptions& opt) {
   std::vector<Vec2> q(points.size());
   for (std::size_t j = 0; j < points.size(); ++j) {
-    const IkResult ik = inverse_kinematics(model, points[j], opt.elbow);
-    if (!ik.ok()) {
-      throw PlanningError("path point " + std::to_string(j) + " of " +
-                              std::to_string(points.size()) + ": " + ik.message,
-                          "svg");
-    }
-    Vec2 qj = ik.q;
-    if (j > 0) qj[0] += kTwoPi * std::round((q[j - 1][0] - qj[0]) / kTwoPi);
-    if (!within_joint_limits(model, qj)) {
-      throw PlanningError("path point " + std::to_string(j) + " " + format_point_mm(points[j]) +
-                              ": following the path continuously needs alpha = " +
-                              std::to_string(qj[0] / RobotParams::kDegToRad) +
-                              " deg, outside the joint limits",
-                          "svg");
-    }
-    if (std::abs(std::sin(qj[1])) < opt.min_sin_beta) {
-      char buf[200];
-      std::snprintf(buf, sizeof buf,
-                    ": near-singular (|det J| = %.2g m^2, beta = %.1f deg; the arm is almost "
-                    "stretched or folded)",
-                    manipulability(model, qj), qj[1] / RobotParams::kDegToRad);
-      throw PlanningError("path point " + std::to_string(j) + " of " +
-                              std::to_string(points.size()) + " " + format_point_mm(points[j]) +
-                              buf,
-                          "svg");
-    }
-    q[j] = qj;
+    const std::string where =
+        "path point " + std::to_string(j) + " of " + std::to_string(points.size());
+    q[j] = detail::ik_on_branch(model, points[j], j > 0 ? &q[j - 1] : nullptr, opt, where);
   }
   return q;
 }
 
-// Max distance of the executed tool path (the spline, sampled densely in time) from the drawing.
-// Between waypoints j and j+1 the tool should be near the drawing's arc-length window
-// [s_j - h, s_j+1 + h] (h = one spacing); searching only there keeps this linear in the length.
-double executed_deviation(const RobotParams& model, const JointSpline& spline,
-                          const Polyline& dense, const std::vector<double>& dense_s,
-                          double total_length, std::size_t L) {
-  const double spacing = total_length / static_cast<double>(L - 1);
-  const std::vector<double>& wt = spline.waypoint_times();
-  const double T = spline.duration();
-  const std::size_t n = std::max<std::size_t>(200, static_cast<std::size_t>(T / 0.001));
-  double worst = 0.0;
-  Vec2 q, qd, qdd;
-  for (std::size_t i = 0; i <= n; ++i) {
-    const double t = T * static_cast<double>(i) / static_cast<double>(n);
-    spline.evaluate(t, q, qd, qdd);
-    const Vec2 r = end_effector(model, q);
-    // wt[0] = 0 <= t, so upper_bound is at least 1: j is the waypoint interval holding t.
-    const auto after = std::upper_bound(wt.begin(), wt.end(), t) - wt.begin();
-    const std::size_t j = std::min<std::size_t>(L - 2, static_cast<std::size_t>(after - 1));
-    const double s_lo = static_cast<double>(j) * spacing - spacing;
-    const double s_hi = static_cast<double>(j + 1) * spacing + spacing;
-    const std::size_t first = static_cast<std::size_t>(std::max<long>(
-        0, std::lower_bound(dense_s.begin(), dense_s.end(), s_lo) - dense_s.begin() - 1));
-    const std::size_t last = std::min<std::size_t>(
-        dense.size() - 1,
-        static_cast<std::size_t>(std::upper_bound(dense_s.begin(), dense_s.end(), s_hi) -
-                                 dense_s.begin()));
-    worst = std::max(worst, distance_to_polyline(r, dense, first, last));
+struct DrawnTiming {
+  JointSpline spline;
+  std::size_t waypoints = 0;
+  detail::Deviation deviation;
+};
+
+// The waypoint spline through L points resampled from the drawing (the planner of issues 1-8),
+// L growing until the executed path is within the tolerance both ways (unless opt.points fixes
+// L). Progress: one "L = n: ..." round each.
+DrawnTiming waypoint_spline_timing(const RobotParams& model, const detail::DensePath& dense,
+                                   const DrawnPathOptions& opt, const TimingOptions& timing,
+                                   const ProgressRange& rounds) {
+  // Start with one point per 50 mm and grow geometrically: deviation of a cubic spline through
+  // points on a smooth curve falls like the fourth power of the spacing.
+  std::size_t L = opt.points ? *opt.points
+                             : std::max<std::size_t>(
+                                   3, static_cast<std::size_t>(std::ceil(dense.length() / 0.05)) + 1);
+  for (int round = 0;; ++round) {
+    // How many rounds the tolerance needs is not known in advance, so each takes half of what the
+    // earlier ones left: the reports keep increasing however many there are.
+    const double left = std::ldexp(1.0, -round);
+    const ProgressRange this_round = rounds.part(1.0 - left, 1.0 - left / 2.0);
+    const std::string of_l = "L = " + std::to_string(L) + ": ";
+    this_round.report(0.0, of_l + "inverse kinematics");
+    const Polyline pts = resample_count(dense.points, L);
+    const std::vector<Vec2> q = path_ik(model, pts, opt);
+    this_round.report(0.4, of_l + "timing");
+    DrawnTiming out;
+    out.spline = time_spline(model, q, timing);
+    out.waypoints = L;
+    this_round.report(0.7, of_l + "path deviation");
+    std::vector<double> source(L);
+    for (std::size_t j = 0; j < L; ++j) {
+      source[j] = dense.length() * static_cast<double>(j) / static_cast<double>(L - 1);
+    }
+    out.deviation = detail::two_sided_deviation(model, out.spline, dense, source, opt.tolerance);
+    if (opt.points || out.deviation.max() <= opt.tolerance) return out;
+    if (L >= opt.max_points) {
+      char buf[200];
+      std::snprintf(buf, sizeof buf,
+                    "cannot follow the drawing within %.2f mm with up to %zu points (deviation "
+                    "%.2f mm); draw a smoother path or raise the tolerance",
+                    opt.tolerance * 1e3, L, out.deviation.max() * 1e3);
+      throw PlanningError(buf, "tolerance");
+    }
+    L = std::min(opt.max_points, static_cast<std::size_t>(std::ceil(static_cast<double>(L) * 1.5)));
   }
-  return worst;
+}
+
+// Corners are rounded by at most this share of the tolerance; the rest is the spline's.
+constexpr double kRoundingShare = 0.4;
+// Grid of the time-optimal parameterisation: steps along the path [m] and turn within an arc.
+constexpr double kGridStep = 1e-3;
+constexpr double kGridTurn = 3.0 * RobotParams::kDegToRad;
+
+// TOPP-RA along the drawing with its corners rounded within the tolerance, then the C2 spline
+// fitted to that profile; the knots get denser until the executed path is within the tolerance.
+DrawnTiming near_optimal_timing(const RobotParams& model, const detail::DensePath& dense,
+                                const DrawnPathOptions& opt, const PathLimits& limits,
+                                const ProgressRange& progress) {
+  progress.report(0.0, "rounding corners");
+  const BlendedPath rounded(dense.points, kRoundingShare * opt.tolerance);
+  const std::vector<double> grid = rounded.grid(kGridStep, kGridTurn);
+  progress.report(0.05, "inverse kinematics");
+  const JointPathSamples path = detail::joint_path_along(model, rounded, grid, opt);
+  ProfileSplineOptions fit;
+  constexpr int kRounds = 6;
+  for (int round = 0;; ++round) {
+    const double left = std::ldexp(1.0, -round);
+    const ProgressRange this_round = progress.part(0.4 + 0.6 * (1.0 - left),
+                                                   0.4 + 0.6 * (1.0 - left / 2.0));
+    char stage[80];
+    std::snprintf(stage, sizeof stage, "knots every %.0f ms: ", fit.knot_spacing * 1e3);
+    this_round.report(0.0, std::string(stage) + "time-optimal profile and spline");
+    const ProfileSpline fitted = fit_profile_spline(path, limits, fit);
+    this_round.report(0.5, std::string(stage) + "path deviation");
+    std::vector<double> source;
+    source.reserve(fitted.knots.size());
+    for (std::size_t k : fitted.knots) source.push_back(rounded.source_arc_length(grid[k]));
+    DrawnTiming out;
+    out.deviation = detail::two_sided_deviation(model, fitted.spline, dense, source, opt.tolerance);
+    out.spline = fitted.spline;
+    out.waypoints = fitted.knots.size();
+    if (out.deviation.max() <= opt.tolerance) return out;
+    if (round + 1 == kRounds) {
+      char buf[240];
+      std::snprintf(buf, sizeof buf,
+                    "cannot follow the drawing within %.2f mm (deviation %.2f mm with knots "
+                    "every %.1f ms); draw a smoother path or raise the tolerance",
+                    opt.tolerance * 1e3, out.deviation.max() * 1e3, fit.knot_spacing * 1e3);
+      throw PlanningError(buf, "tolerance");
+    }
+    fit.knot_spacing *= 0.5;
+    fit.max_knot_distance *= 0.5;
+  }
+}
+
+// The time-optimal duration of the drawing exactly as drawn: TOPP-RA along the flattened
+// drawing, which rests at every corner (a tangent jump) and follows curves with the curvature of
+// their flattening.
+double drawn_bound(const RobotParams& model, const std::vector<Segment>& drawing,
+                   const detail::DensePath& dense, const DrawnPathOptions& opt,
+                   const PathLimits& limits) {
+  const BlendedPath exact(dense.points, opt.tolerance / 20.0,
+                          corner_vertices(drawing, dense.points));
+  const std::vector<double> grid = exact.grid(0.5 * kGridStep, kGridTurn);
+  return time_optimal_profile(detail::joint_path_along(model, exact, grid, opt), limits)
+      .duration();
 }
 
 }  // namespace
+
+std::string describe_active_limits(const TrajectoryReport& r) {
+  if (r.active_limits.empty() || !(r.duration > 0.0)) {
+    return "No limit is reached (slower than time-optimal)";
+  }
+  std::vector<double> share(7, 0.0);
+  for (const LimitStretch& s : r.active_limits) {
+    share[static_cast<std::size_t>(s.limit)] += (s.t1 - s.t0) / r.duration;
+  }
+  std::vector<std::size_t> order;
+  for (std::size_t k = 1; k < share.size(); ++k) {
+    if (share[k] > 0.0) order.push_back(k);
+  }
+  std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) {
+    return share[a] > share[b];
+  });
+  std::string out = "Limits active:";
+  char buf[96];
+  for (std::size_t i = 0; i < order.size(); ++i) {
+    std::snprintf(buf, sizeof buf, "%s %s %.0f %%", i == 0 ? "" : ",",
+                  to_string(static_cast<ActiveLimit>(order[i])), share[order[i]] * 100.0);
+    out += buf;
+  }
+  out += " of the time;";
+  constexpr std::size_t kShown = 8;
+  for (std::size_t i = 0; i < std::min(kShown, r.active_limits.size()); ++i) {
+    const LimitStretch& s = r.active_limits[i];
+    std::snprintf(buf, sizeof buf, "%s %.2f-%.2f s %s", i == 0 ? "" : ",", s.t0, s.t1,
+                  to_string(s.limit));
+    out += buf;
+  }
+  if (r.active_limits.size() > kShown) {
+    out += ", ... (" + std::to_string(r.active_limits.size() - kShown) + " more)";
+  }
+  return out;
+}
+
+const char* to_string(TimingMethod method) {
+  return method == TimingMethod::kNearOptimal ? "near-optimal (TOPP-RA + C2 spline)"
+                                              : "waypoint spline";
+}
 
 PlannedTrajectory plan_drawn_path(const RobotParams& model, const std::vector<Segment>& drawing,
                                   const DrawnPathOptions& opt, const TimingOptions& timing,
@@ -255,11 +471,19 @@ PlannedTrajectory plan_drawn_path(const RobotParams& model, const std::vector<Se
         "the number of path points must be at least 2, got " + std::to_string(*opt.points),
         "points", ErrorKind::InvalidRequest);
   }
+  {
+    // The operator's timing options are checked before any work (the same checks and errors
+    // as the waypoint spline's).
+    SplineTimingOptions check;
+    check.time_scale = timing.time_scale;
+    check.duration = timing.duration;
+    (void)plan_time_optimal_spline({Vec2::Zero(), Vec2::Zero()}, JointLimits{}, check);
+  }
   const ProgressRange whole(progress);
   whole.report(0.0, "flattening the drawing");
-  Polyline dense;
+  detail::DensePath dense;
   try {
-    dense = flatten(drawing, opt.tolerance / 20.0);
+    dense.points = flatten(drawing, opt.tolerance / 20.0);
   } catch (const std::invalid_argument&) {
     // The drawing's segments are finite (the importer checks) and the chord error is positive,
     // so what flatten refuses is the number of points this tolerance needs on a drawing this long.
@@ -269,52 +493,65 @@ PlannedTrajectory plan_drawn_path(const RobotParams& model, const std::vector<Se
                   opt.tolerance * 1e3);
     throw PlanningError(buf, "tolerance", ErrorKind::InvalidRequest);
   }
-  std::vector<double> dense_s(dense.size(), 0.0);
-  for (std::size_t i = 1; i < dense.size(); ++i) {
-    dense_s[i] = dense_s[i - 1] + (dense[i] - dense[i - 1]).norm();
+  dense.s.assign(dense.points.size(), 0.0);
+  for (std::size_t i = 1; i < dense.points.size(); ++i) {
+    dense.s[i] = dense.s[i - 1] + (dense.points[i] - dense.points[i - 1]).norm();
   }
-  const double length = dense_s.back();
-  if (!(length > 0.0)) {
+  if (dense.points.size() < 2 || !(dense.length() > 0.0)) {
     throw PlanningError("the drawn path has zero length", "svg", ErrorKind::InvalidInput);
   }
+  const PathLimits limits = path_limits(model, timing);
 
-  // Start with one point per 50 mm and grow geometrically: deviation of a cubic spline through
-  // points on a smooth curve falls like the fourth power of the spacing.
-  std::size_t L =
-      opt.points ? *opt.points
-                 : std::max<std::size_t>(3, static_cast<std::size_t>(std::ceil(length / 0.05)) + 1);
-  const ProgressRange rounds = whole.part(0.05, 0.85);
-  for (int round = 0;; ++round) {
-    // How many rounds the tolerance needs is not known in advance, so each takes half of what the
-    // earlier ones left: the reports keep increasing however many there are.
-    const double left = std::ldexp(1.0, -round);
-    const ProgressRange this_round = rounds.part(1.0 - left, 1.0 - left / 2.0);
-    const std::string of_l = "L = " + std::to_string(L) + ": ";
-    this_round.report(0.0, of_l + "inverse kinematics");
-    const Polyline pts = resample_count(dense, L);
-    const std::vector<Vec2> q = path_ik(model, pts, opt);
-    this_round.report(0.4, of_l + "timing");
-    PlannedTrajectory out;
-    out.spline = time_spline(model, q, timing);
-    this_round.report(0.7, of_l + "path deviation");
-    const double deviation = executed_deviation(model, out.spline, dense, dense_s, length, L);
-    if (opt.points || deviation <= opt.tolerance) {
-      sample_and_check(model, out, timing.dt, L, whole.part(0.85, 1.0));
-      out.report.max_path_deviation = deviation;
-      out.report.path_length = length;
-      whole.report(1.0, "done");
-      return out;
+  DrawnTiming chosen;
+  TimingMethod method = TimingMethod::kNearOptimal;
+  if (opt.points) {
+    // A fixed L is a request for the waypoint spline through those points.
+    chosen = waypoint_spline_timing(model, dense, opt, timing, whole.part(0.05, 0.8));
+    method = TimingMethod::kWaypointSpline;
+  } else {
+    const bool duration = timing.duration.has_value();
+    DrawnTiming fast =
+        near_optimal_timing(model, dense, opt, limits, whole.part(0.05, duration ? 0.4 : 0.8));
+    const double minimum = fast.spline.duration();
+    if (duration && *timing.duration < minimum) throw_below_minimum(minimum, *timing.duration);
+    chosen = std::move(fast);
+    if (duration) {
+      // A requested duration keeps the waypoint spline when that spline can meet it within the
+      // current headroom: the plans the controller results were tuned on stay what they were.
+      // Otherwise (a duration between the near-optimal minimum and the waypoint spline's), the
+      // near-optimal timing is slowed down uniformly.
+      std::optional<DrawnTiming> classic;
+      try {
+        classic = waypoint_spline_timing(model, dense, opt, timing, whole.part(0.4, 0.8));
+        if (current_ratio(classic->spline, limits, 0.002) > 1.0) classic.reset();
+      } catch (const Error& e) {
+        if (e.kind() == ErrorKind::Cancelled) throw;
+        classic.reset();  // below its minimum, or it cannot meet the tolerance
+      }
+      if (classic) {
+        chosen = std::move(*classic);
+        method = TimingMethod::kWaypointSpline;
+      } else {
+        chosen.spline = stretched_in_time(chosen.spline, *timing.duration / minimum);
+      }
+    } else if (timing.time_scale != 1.0) {
+      chosen.spline = stretched_in_time(chosen.spline, timing.time_scale);
     }
-    if (L >= opt.max_points) {
-      char buf[200];
-      std::snprintf(buf, sizeof buf,
-                    "cannot follow the drawing within %.2f mm with up to %zu points (deviation "
-                    "%.2f mm); draw a smoother path or raise the tolerance",
-                    opt.tolerance * 1e3, L, deviation * 1e3);
-      throw PlanningError(buf, "tolerance");
-    }
-    L = std::min(opt.max_points, static_cast<std::size_t>(std::ceil(static_cast<double>(L) * 1.5)));
   }
+  PlannedTrajectory out;
+  out.spline = std::move(chosen.spline);
+  whole.report(0.8, "time-optimal bound");
+  out.report.bound = drawn_bound(model, drawing, dense, opt, limits);
+  out.report.method = method;
+  sample_and_check(model, out, timing, chosen.waypoints, whole.part(0.85, 1.0));
+  const detail::Deviation& d = chosen.deviation;
+  out.report.max_path_deviation = d.max();
+  out.report.executed_deviation = d.executed;
+  out.report.drawing_deviation = d.drawing;
+  out.report.worst_deviation_at = d.executed >= d.drawing ? d.executed_at : d.drawing_at;
+  out.report.path_length = dense.length();
+  whole.report(1.0, "done");
+  return out;
 }
 
 }  // namespace armop::planner

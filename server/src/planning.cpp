@@ -44,6 +44,7 @@ planner::PlannedTrajectory plan(const Scene& scene, const PlanRequest& req) {
   timing.dt = req.dt.value_or(scene.control.dt);
   timing.time_scale = req.time_scale;
   timing.duration = req.duration;
+  timing.current_headroom = scene.planning.current_headroom;
   const Elbow elbow = req.elbow.value_or(scene.robot.elbow);
   if (p2p) {
     return planner::plan_point_to_point(scene.robot, *req.from, *req.to, elbow, timing,
@@ -85,26 +86,38 @@ planner::PlannedTrajectory plan(const Scene& scene, const PlanRequest& req) {
 std::string plan_summary(const planner::PlannedTrajectory& planned, bool drawn) {
   const planner::TrajectoryReport& r = planned.report;
   char buf[1024];
-  int n = std::snprintf(buf, sizeof buf,
-                        "Planned %.3f s (%zu samples every %.0f ms) through L = %zu %s", r.duration,
-                        r.samples, planned.trajectory.dt * 1e3, r.waypoints,
-                        drawn ? "path points" : "joint waypoints");
+  std::string out;
+  const auto add = [&](const char* fmt, auto... args) {
+    std::snprintf(buf, sizeof buf, fmt, args...);
+    out += buf;
+  };
+  add("Planned %.2f s", r.duration);
+  if (r.bound > 0.0) add(", bound %.2f s, %.2f\u00d7", r.bound, r.bound_ratio());
+  add(" (%zu samples every %.0f ms, %s timing) through %s = %zu %s", r.samples,
+      planned.trajectory.dt * 1e3, planner::to_string(r.method),
+      r.method == planner::TimingMethod::kNearOptimal ? "K" : "L", r.waypoints,
+      r.method == planner::TimingMethod::kNearOptimal ? "spline knots"
+      : drawn                                          ? "path points"
+                                                       : "joint waypoints");
   if (drawn) {
-    n += std::snprintf(buf + n, sizeof buf - n, " along %.1f mm of drawing, max deviation %.3f mm",
-                       r.path_length * 1e3, r.max_path_deviation * 1e3);
+    const bool drawn_side = r.drawing_deviation > r.executed_deviation;
+    add(" along %.1f mm of drawing, max deviation %.3f mm both ways (worst: %s at %s; the "
+        "other way %.3f mm)",
+        r.path_length * 1e3, r.max_path_deviation * 1e3,
+        drawn_side ? "a drawn point from the executed path" : "an executed point from the drawing",
+        format_point_mm(r.worst_deviation_at).c_str(),
+        (drawn_side ? r.executed_deviation : r.drawing_deviation) * 1e3);
   }
-  n += std::snprintf(buf + n, sizeof buf - n,
-                     ". Limits used: |qd|/qd_max %.2f, %.2f; |qdd|/qdd_max %.2f, %.2f; "
-                     "|u_ff|/u_max %.2f, %.2f",
-                     r.qd_ratio[0], r.qd_ratio[1], r.qdd_ratio[0], r.qdd_ratio[1], r.u_ratio[0],
-                     r.u_ratio[1]);
+  add(". Limits used: |qd|/qd_max %.2f, %.2f; |qdd|/qdd_max %.2f, %.2f; |u_ff|/u_max %.2f, %.2f "
+      "(headroom %.2f)",
+      r.qd_ratio[0], r.qd_ratio[1], r.qdd_ratio[0], r.qdd_ratio[1], r.u_ratio[0], r.u_ratio[1],
+      r.current_headroom);
   if (r.samples_over_current_limit > 0) {
-    n += std::snprintf(buf + n, sizeof buf - n,
-                       " (WARNING: %zu samples need more than the current limit)",
-                       r.samples_over_current_limit);
+    add(" (WARNING: %zu samples need more than the current limit)", r.samples_over_current_limit);
   }
-  std::snprintf(buf + n, sizeof buf - n, ". Min |det J| %.4f m^2.", r.min_manipulability);
-  return buf;
+  out += ". " + planner::describe_active_limits(r) + ".";
+  add(" Min |det J| %.4f m^2.", r.min_manipulability);
+  return out;
 }
 
 }  // namespace armop

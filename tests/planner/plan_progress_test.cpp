@@ -83,13 +83,29 @@ ErrorKind kind_of_failure(const std::function<void()>& plan) {
   return ErrorKind::InvalidRequest;
 }
 
-TEST(PlanProgress, DrawnPathReportsEachRoundIncreasingFromZeroToExactlyOne) {
+TEST(PlanProgress, DrawnPathReportsEachStageIncreasingFromZeroToExactlyOne) {
   const RobotParams p;
   Recorder rec;
-  const PlannedTrajectory planned =
-      plan_drawn_path(p, s_curve(), tight(), TimingOptions{}, &rec.progress);
+  (void)plan_drawn_path(p, s_curve(), tight(), TimingOptions{}, &rec.progress);
   expect_zero_to_one_increasing(rec.reports);
-  // One "L = n: inverse kinematics" per adaptive round; the last round is the L of the result.
+  EXPECT_TRUE(has_stage(rec.reports, "rounding corners"));
+  EXPECT_TRUE(has_stage(rec.reports, "inverse kinematics"));
+  EXPECT_TRUE(has_stage(rec.reports, "knots every 20 ms: time-optimal profile and spline"));
+  EXPECT_TRUE(has_stage(rec.reports, "time-optimal bound"));
+  EXPECT_TRUE(has_stage(rec.reports, "sampling"));
+}
+
+// With a duration the waypoint spline is tried too: one "L = n: inverse kinematics" per round of
+// its adaptive choice of L, the last being the L of the result.
+TEST(PlanProgress, DrawnPathWithADurationReportsEachRoundOfL) {
+  const RobotParams p;
+  Recorder rec;
+  TimingOptions slow;
+  slow.duration = 12.0;
+  const PlannedTrajectory planned =
+      plan_drawn_path(p, s_curve(), tight(), slow, &rec.progress);
+  expect_zero_to_one_increasing(rec.reports);
+  ASSERT_EQ(planned.report.method, TimingMethod::kWaypointSpline);
   std::vector<std::string> rounds;
   for (const auto& r : rec.reports) {
     if (r.second.find(": inverse kinematics") != std::string::npos) rounds.push_back(r.second);
@@ -97,8 +113,6 @@ TEST(PlanProgress, DrawnPathReportsEachRoundIncreasingFromZeroToExactlyOne) {
   ASSERT_GE(rounds.size(), 2u) << "the tolerance should need more than one round";
   EXPECT_EQ(rounds.back(),
             "L = " + std::to_string(planned.report.waypoints) + ": inverse kinematics");
-  EXPECT_TRUE(has_stage(rec.reports, "timing"));
-  EXPECT_TRUE(has_stage(rec.reports, "sampling"));
 }
 
 TEST(PlanProgress, PointToPointAndJointWaypointsReportFromZeroToExactlyOne) {

@@ -1,6 +1,7 @@
 // armop plan at the level the operator touches it: flags, exit codes, the CSV contract.
 #include <gtest/gtest.h>
 
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <stop_token>
@@ -31,7 +32,7 @@ TEST(CliPlan, PointToPointWritesTheContractCsvAndASummary) {
   const auto r = run_armop(
       "plan " + kScene + " --from 0.6,0.2 --to 0.0,1.0636 --duration 10 --out " + out, dir);
   ASSERT_EQ(r.exit_code, 0) << r.err;
-  EXPECT_NE(r.out.find("Planned 10.000 s"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("Planned 10.00 s, bound "), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("Min |det J|"), std::string::npos);
   const std::string csv = test::slurp(out);
   EXPECT_EQ(csv.substr(0, csv.find('\n')), "t,q1,q2,qd1,qd2,qdd1,qdd2,u1_ff,u2_ff,x_ee,y_ee");
@@ -354,6 +355,136 @@ TEST(CliPlan, HelpWorksForTheProgramAndTheCommand) {
     EXPECT_NE(sub.out.find(flag), std::string::npos) << flag;
   }
   EXPECT_EQ(run_armop("", dir).exit_code, 2);  // a subcommand is required
+}
+
+
+// Issue 9 at the level the operator touches it: a cornered drawing from scenes/ planned near its
+// own time-optimal bound, both as printed and as an independent reading of the CSV.
+const std::string kFiveStrokes = test::source_path("scenes/powercube-2dof/corners-five-strokes.svg");
+
+// "Planned 3.82 s, bound 3.66 s, 1.04×" -> {3.82, 3.66, 1.04}.
+std::tuple<double, double, double> printed_timing(const std::string& out) {
+  double duration = 0.0, bound = 0.0, ratio = 0.0;
+  const std::size_t at = out.find("Planned ");
+  if (at != std::string::npos) {
+    std::sscanf(out.c_str() + at, "Planned %lf s, bound %lf s, %lf", &duration, &bound, &ratio);
+  }
+  return {duration, bound, ratio};
+}
+
+TEST(CliPlan, CorneredDrawingPrintsItsBoundRatioAndActiveLimitsAndKeepsTheHeadroom) {
+  const fs::path dir = test::scratch_dir("plan_corners");
+  const std::string out = (dir / "traj.csv").string();
+  const auto r = run_armop("plan " + kScene + " --svg " + kFiveStrokes + " --out " + out, dir);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto [duration, bound, ratio] = printed_timing(r.out);
+  ASSERT_GT(bound, 0.0) << r.out;
+  EXPECT_NEAR(ratio, duration / bound, 0.01) << r.out;
+  EXPECT_LE(ratio, 1.15) << r.out;
+  EXPECT_NE(r.out.find("Limits active: "), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("both ways (worst: "), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("near-optimal"), std::string::npos) << r.out;
+  // The CSV as the controller gets it: within the limits, at rest at both ends, the feed-forward
+  // current within 0.8 of the motor's limit.
+  const Trajectory t = load_trajectory_csv(out);
+  const RobotParams p;
+  EXPECT_NEAR(t.duration(), duration, 0.02);
+  for (const TrajectorySample& s : t.samples) {
+    ASSERT_LE(s.qd.cwiseAbs().cwiseQuotient(p.qd_max).maxCoeff(), 1.0 + 1e-6) << s.t;
+    ASSERT_LE(s.qdd.cwiseAbs().cwiseQuotient(p.qdd_max).maxCoeff(), 1.0 + 1e-6) << s.t;
+    ASSERT_LE(s.u_ff.cwiseAbs().cwiseQuotient(0.8 * p.u_max).maxCoeff(), 1.0 + 1e-3) << s.t;
+  }
+  EXPECT_LT(t.samples.front().qd.norm() + t.samples.back().qd.norm(), 1e-9);
+  // The old planner needed 10.58 s for this drawing (2.9x its bound).
+  EXPECT_LT(duration, 5.0);
+}
+
+TEST(CliPlan, TimeScaleAndDurationSlowTheNearOptimalTimingDown) {
+  const fs::path dir = test::scratch_dir("plan_corners_slow");
+  const std::string out = (dir / "traj.csv").string();
+  const auto fast = run_armop("plan " + kScene + " --svg " + kFiveStrokes + " --out " + out, dir);
+  ASSERT_EQ(fast.exit_code, 0) << fast.err;
+  const double optimal = std::get<0>(printed_timing(fast.out));
+  const auto scaled =
+      run_armop("plan " + kScene + " --svg " + kFiveStrokes + " --time-scale 2 --out " + out, dir);
+  ASSERT_EQ(scaled.exit_code, 0) << scaled.err;
+  EXPECT_NEAR(std::get<0>(printed_timing(scaled.out)), 2.0 * optimal, 0.021);  // printed to 0.01 s
+  EXPECT_NE(scaled.out.find("No limit is reached"), std::string::npos) << scaled.out;
+  // A duration between the optimum and the waypoint spline's minimum is met by slowing the
+  // near-optimal timing down; one below the optimum names it.
+  const auto between = run_armop(
+      "plan " + kScene + " --svg " + kFiveStrokes + " --duration 6 --out " + out, dir);
+  ASSERT_EQ(between.exit_code, 0) << between.err;
+  EXPECT_NE(between.out.find("Planned 6.00 s"), std::string::npos) << between.out;
+  EXPECT_NE(between.out.find("near-optimal"), std::string::npos) << between.out;
+  EXPECT_NEAR(load_trajectory_csv(out).duration(), 6.0, 1e-9);
+  const auto too_short = run_armop(
+      "plan " + kScene + " --svg " + kFiveStrokes + " --duration 1 --out " + out, dir);
+  EXPECT_EQ(too_short.exit_code, 1);
+  EXPECT_NE(too_short.err.find("at least the minimum feasible duration"), std::string::npos)
+      << too_short.err;
+}
+
+TEST(CliPlan, SceneCurrentHeadroomLimitsTheFeedForwardAndIsChecked) {
+  const fs::path dir = test::scratch_dir("plan_headroom");
+  const std::string out = (dir / "traj.csv").string();
+  const std::string base = test::source_path("scenes/powercube-2dof/scene.yaml");
+  std::ofstream(dir / "tight.yaml") << "extends: " << base
+                                    << "\nplanning:\n  current_headroom: 0.6\n";
+  const auto r = run_armop("plan --scene " + (dir / "tight.yaml").string() + " --svg " +
+                               kFiveStrokes + " --out " + out,
+                           dir);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.out.find("(headroom 0.60)"), std::string::npos) << r.out;
+  const RobotParams p;
+  double worst = 0.0;
+  for (const TrajectorySample& s : load_trajectory_csv(out).samples) {
+    worst = std::max(worst, s.u_ff.cwiseAbs().cwiseQuotient(p.u_max).maxCoeff());
+  }
+  EXPECT_LE(worst, 0.6 + 1e-3);
+  EXPECT_GT(worst, 0.55);  // the current is what sets the pace now
+  std::ofstream(dir / "bad.yaml") << "extends: " << base
+                                  << "\nplanning:\n  current_headroom: 1.5\n";
+  const auto bad = run_armop("plan --scene " + (dir / "bad.yaml").string() + " --svg " +
+                                 kFiveStrokes + " --out " + out + ".bad",
+                             dir);
+  EXPECT_EQ(bad.exit_code, 1);
+  EXPECT_NE(bad.err.find("current_headroom"), std::string::npos) << bad.err;
+  EXPECT_FALSE(fs::exists(out + ".bad"));
+}
+
+// The corner tips of a zig-zag are within the tolerance of the executed path (two-sided), which a
+// one-sided check let the old planner cut by 2.8 mm.
+TEST(CliPlan, ZigZagCornerTipsStayWithinTheTolerance) {
+  const fs::path dir = test::scratch_dir("plan_zigzag");
+  const std::string out = (dir / "traj.csv").string();
+  const auto r = run_armop("plan " + kScene + " --svg " +
+                               test::source_path("scenes/powercube-2dof/corners-zigzag.svg") +
+                               " --out " + out,
+                           dir);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const Trajectory t = load_trajectory_csv(out);
+  const RobotParams p;
+  // Corner tips of the drawing (world mm: start (200, 400), strokes of (46.83, +-17.51)).
+  for (int k = 1; k < 8; ++k) {
+    const Vec2 tip(0.2 + k * 0.04683, 0.4 + (k % 2 == 1 ? 0.01751 : 0.0));
+    double nearest = 1e9;
+    // The CSV is sampled every 20 ms; densify between samples with the rows' own velocities
+    // (cubic Hermite), which is exact enough at these speeds for a 1 mm check.
+    for (std::size_t i = 0; i + 1 < t.samples.size(); ++i) {
+      const TrajectorySample& a = t.samples[i];
+      const TrajectorySample& b = t.samples[i + 1];
+      const double h = b.t - a.t;
+      for (int j = 0; j <= 40; ++j) {
+        const double f = j / 40.0;
+        const double h00 = 2 * f * f * f - 3 * f * f + 1, h10 = f * f * f - 2 * f * f + f;
+        const double h01 = -2 * f * f * f + 3 * f * f, h11 = f * f * f - f * f;
+        const Vec2 q = h00 * a.q + h10 * h * a.qd + h01 * b.q + h11 * h * b.qd;
+        nearest = std::min(nearest, (end_effector(p, q) - tip).norm());
+      }
+    }
+    EXPECT_LE(nearest, 1.05e-3) << "corner " << k;
+  }
 }
 
 }  // namespace

@@ -107,6 +107,10 @@ JointSpline plan_time_optimal_spline(const std::vector<Eigen::Vector2d>& waypoin
                                      const JointLimits& limits,
                                      const SplineTimingOptions& options = {});
 
+/// The same motion slowed down by `factor` (finite, > 0): q_new(t) = q(t / factor), so velocities
+/// scale with 1 / factor and accelerations with 1 / factor^2.
+JointSpline stretched_in_time(const JointSpline& spline, double factor);
+
 /// Exact maxima of |qd_i| / qd_max_i and |qdd_i| / qdd_max_i over the whole spline (velocity
 /// extrema at the roots of the piecewise-linear acceleration). Throws on invalid limits.
 LimitUsage limit_usage(const JointSpline& spline, const JointLimits& limits);

@@ -21,6 +21,7 @@
 #include "armop/model/trajectory.hpp"
 #include "armop/planner/joint_spline.hpp"
 #include "armop/planner/path_geometry.hpp"
+#include "armop/planner/path_parameterization.hpp"
 
 namespace armop::planner {
 
@@ -34,8 +35,11 @@ class PlanningError : public Error {
 
 struct TimingOptions {
   double dt = 0.02;                ///< controller period the trajectory is sampled at [s]
-  double time_scale = 1.0;         ///< >= 1 slows the time-optimal spline down
+  double time_scale = 1.0;         ///< >= 1 slows the time-optimal timing down
   std::optional<double> duration;  ///< explicit total duration [s] (>= the minimum)
+  /// The feed-forward current (eq. 12) is kept within this fraction of the motor's limit, so that
+  /// the controller keeps the rest for feedback (scene key planning.current_headroom). In (0, 1].
+  double current_headroom = 0.8;
 };
 
 struct DrawnPathOptions {
@@ -48,6 +52,25 @@ struct DrawnPathOptions {
   std::size_t max_points = 4000;  ///< adaptive L gives up beyond this
 };
 
+/// Which timing made a plan.
+enum class TimingMethod {
+  /// Time-optimal parameterisation (TOPP-RA) of the path with its corners rounded within the
+  /// tolerance, then a C2 spline fitted to that profile with local re-timing. Drawn paths.
+  kNearOptimal,
+  /// One C2 spline through L waypoints whose segment durations are optimised as a whole (eq. 13
+  /// refined): point-to-point moves (where it is exact), joint waypoints, drawn paths with a
+  /// fixed L, and drawn paths with a duration it can meet (the plans issues 1-8 were tuned on).
+  kWaypointSpline,
+};
+[[nodiscard]] const char* to_string(TimingMethod method);
+
+/// A stretch of the trajectory during which one limit is (nearly) reached.
+struct LimitStretch {
+  double t0 = 0.0;  ///< [s]
+  double t1 = 0.0;  ///< [s]
+  ActiveLimit limit = ActiveLimit::kNone;
+};
+
 /// Margins along the sampled trajectory.
 struct TrajectoryReport {
   double duration = 0.0;      ///< [s]
@@ -58,9 +81,31 @@ struct TrajectoryReport {
   Vec2 qdd_ratio = Vec2::Zero();    ///< max |qdd_i| / qdd_max_i
   Vec2 u_ratio = Vec2::Zero();      ///< max |u_ff_i| / u_max_i over the samples
   std::size_t samples_over_current_limit = 0;
-  double max_path_deviation = 0.0;  ///< drawn paths: executed vs drawn, checked densely [m]
+  /// Drawn paths: the two-sided (Hausdorff) distance between the executed tool path and the
+  /// drawing, checked densely: max of the two below [m].
+  double max_path_deviation = 0.0;
+  double executed_deviation = 0.0;  ///< max distance of an executed point from the drawing [m]
+  double drawing_deviation = 0.0;   ///< max distance of a drawn point from the executed path [m]
+  Vec2 worst_deviation_at = Vec2::Zero();  ///< where the larger of the two is reached [m]
   double path_length = 0.0;         ///< drawn paths [m]
+  /// Time-optimal duration of the same geometric path (TOPP-RA, rest to rest, the same velocity,
+  /// acceleration and current-headroom limits; a drawn path exactly as drawn, stopping at its
+  /// corners) [s].
+  double bound = 0.0;
+  double current_headroom = 0.8;  ///< the fraction of u_max the timing kept u_ff within
+  TimingMethod method = TimingMethod::kWaypointSpline;
+  /// Where a limit is reached (>= 97 % of it) along the sampled trajectory, in time order;
+  /// stretches shorter than two samples are merged into their neighbours.
+  std::vector<LimitStretch> active_limits;
+  /// ratio of duration to bound (1 = time-optimal; a drawn path may go below 1 by rounding its
+  /// corners within the tolerance).
+  [[nodiscard]] double bound_ratio() const { return bound > 0.0 ? duration / bound : 0.0; }
 };
+
+/// The report's active limits in one sentence for the operator: the share of the time each limit
+/// is reached and the first stretches ("Limits active: qdd1 41 %, qd2 30 % of the time; 0.00-0.32 s
+/// qdd1, 0.32-1.10 s qd2, ..."), or that none is (a plan slower than time-optimal).
+[[nodiscard]] std::string describe_active_limits(const TrajectoryReport& report);
 
 struct PlannedTrajectory {
   Trajectory trajectory;

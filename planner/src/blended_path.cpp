@@ -1,0 +1,195 @@
+#include "armop/planner/blended_path.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+#include <string>
+
+namespace armop::planner {
+namespace {
+
+using Eigen::Vector2d;
+
+constexpr double kPi = 3.14159265358979323846;
+
+double cross(const Vector2d& a, const Vector2d& b) { return a.x() * b.y() - a.y() * b.x(); }
+
+// Start and end tangent of a segment (the first control point that differs from the end).
+Vector2d start_tangent(const Segment& s) {
+  if (const auto* l = std::get_if<LineSegment>(&s)) return l->p1 - l->p0;
+  const auto& c = std::get<CubicSegment>(s);
+  for (const Vector2d& p : {c.p1, c.p2, c.p3}) {
+    if (p != c.p0) return p - c.p0;
+  }
+  return Vector2d::Zero();
+}
+Vector2d end_tangent(const Segment& s) {
+  if (const auto* l = std::get_if<LineSegment>(&s)) return l->p1 - l->p0;
+  const auto& c = std::get<CubicSegment>(s);
+  for (const Vector2d& p : {c.p2, c.p1, c.p0}) {
+    if (p != c.p3) return c.p3 - p;
+  }
+  return Vector2d::Zero();
+}
+
+}  // namespace
+
+BlendedPath::BlendedPath(const Polyline& poly, double max_deviation,
+                         const std::vector<std::size_t>& stops) {
+  if (poly.size() < 2) {
+    throw std::invalid_argument("BlendedPath: expected >= 2 points, got " +
+                                std::to_string(poly.size()));
+  }
+  if (!(max_deviation >= 0.0) || !std::isfinite(max_deviation)) {
+    throw std::invalid_argument("BlendedPath: max_deviation must be finite and >= 0, got " +
+                                std::to_string(max_deviation));
+  }
+  const std::size_t n = poly.size();
+  std::vector<double> leg(n - 1), src(n, 0.0);
+  std::vector<Vector2d> dir(n - 1);
+  for (std::size_t k = 0; k + 1 < n; ++k) {
+    leg[k] = (poly[k + 1] - poly[k]).norm();
+    if (!(leg[k] > 0.0) || !poly[k].allFinite() || !poly[k + 1].allFinite()) {
+      throw std::invalid_argument("BlendedPath: points " + std::to_string(k) + " and " +
+                                  std::to_string(k + 1) + " must be finite and distinct");
+    }
+    dir[k] = (poly[k + 1] - poly[k]) / leg[k];
+    src[k + 1] = src[k] + leg[k];
+  }
+  std::vector<bool> sharp(n, false);
+  for (std::size_t k : stops) {
+    if (k < n) sharp[k] = true;
+  }
+  // d[k]: how far from vertex k the blend starts on both legs; 0 keeps the vertex sharp.
+  std::vector<double> d(n, 0.0), turn(n, 0.0);
+  for (std::size_t k = 1; k + 1 < n; ++k) {
+    const double phi = std::atan2(cross(dir[k - 1], dir[k]), dir[k - 1].dot(dir[k]));
+    turn[k] = phi;
+    const double a = std::abs(phi);
+    if (sharp[k] || a < 1e-12) continue;
+    if (a > kPi - 1e-3) {  // a reversal: no arc fits, the path stops and turns back
+      sharp[k] = true;
+      continue;
+    }
+    const double half = 0.5 * a;
+    const double by_deviation = max_deviation * std::tan(half) / (1.0 / std::cos(half) - 1.0);
+    d[k] = std::min({by_deviation, 0.5 * leg[k - 1], 0.5 * leg[k]});
+  }
+
+  starts_.assign(1, 0.0);
+  const auto push = [&](const Primitive& p, double length) {
+    primitives_.push_back(p);
+    starts_.push_back(starts_.back() + length);
+  };
+  // Lines between the blends, arcs at the blended vertices.
+  for (std::size_t k = 0; k + 1 < n; ++k) {
+    const Vector2d from = poly[k] + d[k] * dir[k];
+    const Vector2d to = poly[k + 1] - d[k + 1] * dir[k];
+    const double line = (to - from).norm();
+    if (line > 0.0) {
+      Primitive p;
+      p.a = from;
+      p.dir = dir[k];
+      p.source_start = src[k] + d[k];
+      p.source_end = src[k + 1] - d[k + 1];
+      push(p, line);
+    }
+    const std::size_t v = k + 1;
+    if (v + 1 == n) break;
+    if (sharp[v]) sharp_.push_back(starts_.back());
+    if (d[v] > 0.0) {
+      const double phi = turn[v];
+      const double r = d[v] / std::tan(0.5 * std::abs(phi));
+      const Vector2d left(-dir[k].y(), dir[k].x());
+      const Vector2d normal = phi > 0.0 ? left : Vector2d(-left);
+      Primitive p;
+      p.a = to + r * normal;  // centre
+      p.dir = -normal;        // from the centre to the arc's start
+      p.radius = r;
+      p.turn = phi;
+      p.source_start = src[v] - d[v];
+      p.source_end = src[v] + d[v];
+      push(p, r * std::abs(phi));
+    }
+  }
+}
+
+PathPoint BlendedPath::evaluate(double s) const {
+  s = std::clamp(s, 0.0, length());
+  auto it = std::upper_bound(starts_.begin() + 1, starts_.end() - 1, s);
+  const std::size_t i = static_cast<std::size_t>(it - starts_.begin()) - 1;
+  const Primitive& p = primitives_[i];
+  const double u = s - starts_[i];
+  PathPoint out;
+  if (p.radius == 0.0) {
+    out.p = p.a + u * p.dir;
+    out.tangent = p.dir;
+    out.curvature.setZero();
+    return out;
+  }
+  const double sign = p.turn > 0.0 ? 1.0 : -1.0;
+  const double angle = sign * u / p.radius;
+  const double c = std::cos(angle), sn = std::sin(angle);
+  const Vector2d radial(c * p.dir.x() - sn * p.dir.y(), sn * p.dir.x() + c * p.dir.y());
+  out.p = p.a + p.radius * radial;
+  out.tangent = sign * Vector2d(-radial.y(), radial.x());
+  out.curvature = -radial / p.radius;
+  return out;
+}
+
+double BlendedPath::source_arc_length(double s) const {
+  s = std::clamp(s, 0.0, length());
+  auto it = std::upper_bound(starts_.begin() + 1, starts_.end() - 1, s);
+  const std::size_t i = static_cast<std::size_t>(it - starts_.begin()) - 1;
+  const Primitive& p = primitives_[i];
+  const double len = starts_[i + 1] - starts_[i];
+  const double f = len > 0.0 ? (s - starts_[i]) / len : 0.0;
+  return p.source_start + f * (p.source_end - p.source_start);
+}
+
+std::vector<double> BlendedPath::grid(double max_step, double max_turn) const {
+  if (!(max_step > 0.0) || !(max_turn > 0.0)) {
+    throw std::invalid_argument("BlendedPath::grid: max_step and max_turn must be > 0");
+  }
+  std::vector<double> g{0.0};
+  for (std::size_t i = 0; i < primitives_.size(); ++i) {
+    const double len = starts_[i + 1] - starts_[i];
+    double pieces = std::ceil(len / max_step);
+    if (primitives_[i].radius > 0.0) {
+      pieces = std::max(pieces, std::ceil(std::abs(primitives_[i].turn) / max_turn));
+    }
+    const auto m = static_cast<std::size_t>(std::max(1.0, pieces));
+    for (std::size_t j = 1; j <= m; ++j) {
+      const double s = j == m ? starts_[i + 1]
+                              : starts_[i] + len * static_cast<double>(j) / static_cast<double>(m);
+      // Primitives far shorter than a step (a blend squeezed between two sharp vertices) would
+      // give grid points closer than the grid can resolve: keep the grid strictly increasing.
+      if (s > g.back() + 1e-9 * max_step) g.push_back(s);
+    }
+  }
+  g.back() = length();
+  return g;
+}
+
+std::vector<std::size_t> corner_vertices(const std::vector<Segment>& segments,
+                                         const Polyline& polyline, double min_angle) {
+  std::vector<std::size_t> out;
+  std::size_t search_from = 0;
+  for (std::size_t k = 0; k + 1 < segments.size(); ++k) {
+    const Vector2d a = end_tangent(segments[k]), b = start_tangent(segments[k + 1]);
+    if (a.norm() == 0.0 || b.norm() == 0.0) continue;
+    const double angle = std::abs(std::atan2(cross(a, b), a.dot(b)));
+    if (angle <= min_angle) continue;
+    const Vector2d joint = end_point(segments[k]);
+    for (std::size_t v = search_from; v < polyline.size(); ++v) {
+      if (polyline[v] == joint) {
+        out.push_back(v);
+        search_from = v + 1;
+        break;
+      }
+    }
+  }
+  return out;
+}
+
+}  // namespace armop::planner
