@@ -154,9 +154,14 @@ std::vector<double> BlendedPath::grid(double max_step, double max_turn) const {
   std::vector<double> g{0.0};
   for (std::size_t i = 0; i < primitives_.size(); ++i) {
     const double len = starts_[i + 1] - starts_[i];
-    double pieces = std::ceil(len / max_step);
+    // Lines get at least two pieces, so that two sharp vertices (where the path rests) always
+    // have a grid point between them; arcs one piece per max_turn, but none shorter than
+    // max_step / 20 (a tiny arc needs no more resolution than a short line).
+    double pieces = std::max(2.0, std::ceil(len / max_step));
     if (primitives_[i].radius > 0.0) {
-      pieces = std::max(pieces, std::ceil(std::abs(primitives_[i].turn) / max_turn));
+      const double by_turn = std::ceil(std::abs(primitives_[i].turn) / max_turn);
+      pieces = std::max(std::ceil(len / max_step),
+                        std::min(by_turn, std::ceil(len / (max_step / 20.0))));
     }
     const auto m = static_cast<std::size_t>(std::max(1.0, pieces));
     for (std::size_t j = 1; j <= m; ++j) {
@@ -168,7 +173,30 @@ std::vector<double> BlendedPath::grid(double max_step, double max_turn) const {
     }
   }
   g.back() = length();
-  return g;
+  // Near a rest (the two ends, the sharp points) the arm covers the first step slowly: from rest
+  // under constant acceleration s grows like t^2, so a step of max_step alone would take tens of
+  // milliseconds. Points at max_step (k / 8)^2 from each rest make the grid uniform in time there
+  // instead, which lets a spline fitted to the timing start and stop crisply.
+  std::vector<double> rests{0.0, length()};
+  rests.insert(rests.end(), sharp_.begin(), sharp_.end());
+  std::vector<double> extra;
+  for (double r : rests) {
+    for (int k = 1; k < 8; ++k) {
+      const double d = max_step * (k / 8.0) * (k / 8.0);
+      for (double s : {r - d, r + d}) {
+        if (s > 0.0 && s < length()) extra.push_back(s);
+      }
+    }
+  }
+  g.insert(g.end(), extra.begin(), extra.end());
+  std::sort(g.begin(), g.end());
+  std::vector<double> out;
+  out.reserve(g.size());
+  for (double s : g) {
+    if (out.empty() || s > out.back() + 1e-9 * max_step) out.push_back(s);
+  }
+  out.back() = length();
+  return out;
 }
 
 std::vector<std::size_t> corner_vertices(const std::vector<Segment>& segments,

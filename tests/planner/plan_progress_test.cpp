@@ -90,7 +90,7 @@ TEST(PlanProgress, DrawnPathReportsEachStageIncreasingFromZeroToExactlyOne) {
   expect_zero_to_one_increasing(rec.reports);
   EXPECT_TRUE(has_stage(rec.reports, "rounding corners"));
   EXPECT_TRUE(has_stage(rec.reports, "inverse kinematics"));
-  EXPECT_TRUE(has_stage(rec.reports, "knots every 20 ms: time-optimal profile and spline"));
+  EXPECT_TRUE(has_stage(rec.reports, "knots every 10 ms: time-optimal profile and spline"));
   EXPECT_TRUE(has_stage(rec.reports, "time-optimal bound"));
   EXPECT_TRUE(has_stage(rec.reports, "sampling"));
 }

@@ -47,8 +47,10 @@ class BlendedPath {
   /// Arc lengths of the sharp vertices (where the path must stop), increasing.
   [[nodiscard]] const std::vector<double>& sharp_points() const { return sharp_; }
 
-  /// A grid over [0, length()]: steps of at most `max_step`, every arc split into pieces of at
-  /// most `max_turn` radians, and every primitive boundary and sharp point on the grid.
+  /// A grid over [0, length()]: steps of at most `max_step`, every line in at least two pieces
+  /// (so sharp points never neighbour each other), every arc in pieces of at most `max_turn`
+  /// radians unless that makes them shorter than max_step / 20, and every primitive boundary and
+  /// sharp point on the grid.
   [[nodiscard]] std::vector<double> grid(double max_step, double max_turn) const;
 
  private:

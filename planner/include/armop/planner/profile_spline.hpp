@@ -25,7 +25,7 @@
 namespace armop::planner {
 
 struct ProfileSplineOptions {
-  double knot_spacing = 0.02;       ///< time between knots [s], > 0
+  double knot_spacing = 0.01;       ///< time between knots [s], > 0
   double max_knot_distance = 0.02;  ///< path parameter between knots [unit of s], > 0
   double current_check_step = 0.002;  ///< current check sample spacing [s], > 0
   int max_retiming_rounds = 30;       ///< local re-timing rounds before the uniform stretch
