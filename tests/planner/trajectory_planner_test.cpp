@@ -236,5 +236,42 @@ TEST(TrajectoryPlanner, RandomDrawnPathsKeepLimitsToleranceAndRest) {
   EXPECT_GT(planned_count, 600);
 }
 
+
+// The point-to-point closed form keeps its shape and is slowed down uniformly where the current
+// headroom needs it; the report's bound is the TOPP-RA bound of the same joint-space line.
+TEST(TrajectoryPlanner, PointToPointIsSlowedDownUniformlyToKeepTheCurrentHeadroom) {
+  const RobotParams p;
+  TimingOptions loose, tight;
+  loose.current_headroom = 1.0;
+  tight.current_headroom = 0.6;
+  const PlannedTrajectory fast =
+      plan_point_to_point(p, Vec2(0.6, 0.2), Vec2(0.0, 1.0636), Elbow::Up, loose);
+  const PlannedTrajectory slow =
+      plan_point_to_point(p, Vec2(0.6, 0.2), Vec2(0.0, 1.0636), Elbow::Up, tight);
+  ASSERT_GT(fast.report.u_ratio.maxCoeff(), 0.6);  // the optimum needs more than 60 %
+  EXPECT_GT(slow.report.duration, fast.report.duration);
+  double worst = 0.0;
+  Vec2 q, qd, qdd;
+  for (double t = 0.0; t <= slow.spline.duration(); t += 1e-3) {
+    slow.spline.evaluate(t, q, qd, qdd);
+    worst = std::max(worst, inverse_dynamics(p, q, qd, qdd).cwiseAbs().cwiseQuotient(p.u_max).maxCoeff());
+  }
+  EXPECT_LE(worst, 0.6 * (1.0 + 1e-3));
+  EXPECT_GT(worst, 0.59);  // slowed no more than needed
+  // Same shape: the slow spline is the fast one stretched in time.
+  const double f = slow.spline.duration() / fast.spline.duration();
+  Vec2 q2, qd2, qdd2;
+  for (double t : {0.1, 0.5, 1.0, 1.5}) {
+    fast.spline.evaluate(t, q, qd, qdd);
+    slow.spline.evaluate(t * f, q2, qd2, qdd2);
+    EXPECT_LT((q - q2).norm(), 1e-9) << t;
+  }
+  EXPECT_GT(slow.report.bound, fast.report.bound);  // the bound keeps the same headroom
+  EXPECT_LE(fast.report.bound, fast.report.duration);
+  TimingOptions bad;
+  bad.current_headroom = 1.5;
+  EXPECT_THROW(plan_point_to_point(p, Vec2(0.6, 0.2), Vec2(0.0, 1.0636), Elbow::Up, bad), Error);
+}
+
 }  // namespace
 }  // namespace armop::planner
