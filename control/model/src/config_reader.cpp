@@ -268,6 +268,26 @@ Vec2 ConfigNode::vec2_or(std::string_view key, const Vec2& fallback) const {
   return has(key) ? vec2(key) : fallback;
 }
 
+bool ConfigNode::is_list(std::string_view key) const {
+  return has(key) && (*node_)[std::string(key)].IsSequence();
+}
+
+std::vector<ConfigNode> ConfigNode::mapping_list(std::string_view key) const {
+  const YAML::Node n = value(key);
+  if (!n.IsSequence()) fail(key, "expected a list, got " + describe(n));
+  std::vector<ConfigNode> out;
+  for (std::size_t i = 0; i < n.size(); ++i) {
+    const std::string name = key_path(key) + "[" + std::to_string(i) + "]";
+    if (!n[i].IsMap()) {
+      const int line = n[i].Mark().line >= 0 ? n[i].Mark().line + 1 : line_of(key);
+      throw ConfigError(*source_ + ":" + std::to_string(line) + ": " + name +
+                        ": expected a mapping, got " + describe(n[i]));
+    }
+    out.push_back(ConfigNode(source_, name, std::make_unique<YAML::Node>(n[i])));
+  }
+  return out;
+}
+
 void ConfigNode::expect_only(const std::vector<std::string>& known) const {
   for (const auto& kv : *node_) {
     const std::string k = kv.first.as<std::string>();

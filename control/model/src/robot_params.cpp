@@ -87,7 +87,8 @@ RobotParams with_friction_scaled(const RobotParams& p, double s) {
 RobotParams load_robot_params(const ConfigNode& n) {
   n.expect_only({"l0", "l1", "l2", "m1", "m2", "J1", "J2", "g", "payload", "gear_ratio",
                  "motor_constant", "friction", "position_limits_deg", "velocity_limit",
-                 "acceleration_limit", "current_limit", "encoder", "elbow"});
+                 "acceleration_limit", "current_limit", "encoder", "elbow",
+                 "collision"});  // collision: the planner's (armop::planner::ArmCollisionGeometry)
   RobotParams p;
   p.l0 = n.positive_or("l0", p.l0);
   p.l1 = n.positive_or("l1", p.l1);

@@ -64,6 +64,10 @@ class ConfigNode {
   std::vector<double> numbers(std::string_view key, std::size_t size) const;
   Vec2 vec2(std::string_view key) const;
   Vec2 vec2_or(std::string_view key, const Vec2& fallback) const;
+  /// Whether `key` holds a list (rather than a scalar or a mapping).
+  bool is_list(std::string_view key) const;
+  /// A required list of mappings; element i is named "<key>[i]" in messages.
+  std::vector<ConfigNode> mapping_list(std::string_view key) const;
 
   /// Rejects keys not in `known` (catches typos such as `m_1`), naming the known keys.
   void expect_only(const std::vector<std::string>& known) const;

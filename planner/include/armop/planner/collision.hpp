@@ -1,0 +1,160 @@
+#pragma once
+// Obstacles around the arm and the arm's own collision geometry (issue 10).
+//
+// World frame: x right, y up, z towards the camera; the arm moves in z = 0. The arm is two
+// capsules (shoulder-elbow with link_radius[0], elbow-tool with link_radius[1]) and a sphere at
+// the tool centre point. Obstacles are triangle meshes (loaded with assimp, node transforms
+// applied, triangulated, degenerate faces dropped; FCL BVH of OBBRSS) or primitives (FCL box,
+// cylinder with its axis along z, sphere), each placed by scale, position and roll-pitch-yaw.
+//
+// A mesh is a surface: FCL reports no contact for an arm entirely inside it. A mesh whose edges
+// are each shared by exactly two triangles is closed; for those the arm's inside is tested by ray
+// parity, and an arm inside counts as a collision (clearance negative).
+//
+// Clearance is the minimum distance between the arm and any obstacle [m]; a configuration is in
+// collision when its clearance is below the margin. Allocation: everything allocates (planning
+// and setup code). Thread safety: a CollisionWorld is immutable; its const queries may run on
+// several threads at once.
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+#include <array>
+#include <cstddef>
+#include <memory>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "armop/model/robot_params.hpp"
+
+namespace armop::planner {
+
+/// The arm's geometry for collision checking (scene key robot.collision).
+struct ArmCollisionGeometry {
+  Vec2 link_radius{0.05, 0.045};  ///< capsule radius of link 1 and link 2 [m], >= 0
+  double tool_radius = 0.03;      ///< sphere at the tool centre point [m], >= 0
+  double margin = 0.01;           ///< required clearance [m], > 0
+  /// Half thickness of the slab the arm sweeps: the largest radius plus the margin [m].
+  [[nodiscard]] double slab_half_thickness() const;
+  /// Throws std::invalid_argument naming a bad value.
+  void validate() const;
+};
+
+/// A mesh in the world frame.
+struct TriangleMesh {
+  std::vector<Eigen::Vector3d> vertices;
+  std::vector<std::array<int, 3>> triangles;
+};
+
+/// A mesh file as loaded: triangles in the file's units, node transforms applied.
+struct LoadedMesh {
+  TriangleMesh mesh;
+  std::size_t dropped_degenerate = 0;  ///< zero-area faces left out
+  std::size_t dropped_non_triangles = 0;  ///< points and lines left out
+};
+
+/// A mesh that cannot be used: missing, unreadable, corrupt, unsupported or without triangles.
+class MeshError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+/// Reads any format assimp supports (STL, OBJ, PLY, COLLADA, glTF 2.0, 3DS, ...). Throws MeshError
+/// with a sentence naming the file.
+[[nodiscard]] LoadedMesh load_mesh_file(const std::string& path);
+
+enum class ObstacleKind { kMesh, kBox, kCylinder, kSphere };
+[[nodiscard]] const char* to_string(ObstacleKind kind);
+
+/// One entry of the scene's `obstacles:` list.
+struct ObstacleSpec {
+  std::string name;
+  ObstacleKind kind = ObstacleKind::kBox;
+  std::string mesh_path;                         ///< kMesh: the file (already resolved)
+  Eigen::Vector3d scale = Eigen::Vector3d::Ones();  ///< kMesh: file units -> metres, per axis
+  Eigen::Vector3d box = Eigen::Vector3d::Zero();    ///< kBox: full side lengths [m]
+  double radius = 0.0;  ///< kCylinder, kSphere [m]
+  double length = 0.0;  ///< kCylinder: along its z axis [m]
+  Eigen::Vector3d position = Eigen::Vector3d::Zero();  ///< [m]
+  Eigen::Vector3d rpy_deg = Eigen::Vector3d::Zero();   ///< roll (x), pitch (y), yaw (z) [deg]
+  /// World pose: R = Rz(yaw) Ry(pitch) Rx(roll), then the position.
+  [[nodiscard]] Eigen::Isometry3d pose() const;
+};
+
+/// A loaded obstacle.
+struct Obstacle {
+  ObstacleSpec spec;
+  /// World-frame triangles: the mesh itself, or a tessellation of the primitive (for drawing
+  /// cross-sections; the primitive's collision uses the exact FCL shape).
+  TriangleMesh surface;
+  std::size_t dropped_degenerate = 0;
+  bool closed = false;  ///< meshes: every edge shared by exactly two triangles; primitives: true
+  Eigen::AlignedBox3d bounds;  ///< world frame [m]
+  /// Distance of the bounds from the arm's plane z = 0 (0 when they straddle it) [m].
+  [[nodiscard]] double plane_distance() const;
+};
+
+/// Builds an obstacle from its spec (a mesh is read from spec.mesh_path). Throws MeshError.
+[[nodiscard]] Obstacle make_obstacle(const ObstacleSpec& spec);
+
+/// Which part of the arm.
+enum class ArmPart { kLink1, kLink2, kTool };
+[[nodiscard]] const char* to_string(ArmPart part);
+
+/// The closest approach of the arm to the obstacles in one configuration.
+struct Clearance {
+  double distance = 0.0;  ///< [m]; 0 when touching, negative when inside a closed mesh
+  std::size_t obstacle = 0;  ///< index of the nearest obstacle
+  ArmPart part = ArmPart::kLink1;
+  Eigen::Vector3d arm_point = Eigen::Vector3d::Zero();       ///< nearest point on the arm
+  Eigen::Vector3d obstacle_point = Eigen::Vector3d::Zero();  ///< nearest point on the obstacle
+  bool inside = false;  ///< the arm is inside the closed mesh `obstacle`
+};
+
+/// FCL collision and distance between the arm and the obstacles.
+class CollisionWorld {
+ public:
+  /// `robot` gives the link lengths; `obstacles` may be empty (then every clearance is +inf).
+  CollisionWorld(const RobotParams& robot, const ArmCollisionGeometry& arm,
+                 std::vector<Obstacle> obstacles);
+  ~CollisionWorld();
+  CollisionWorld(const CollisionWorld&) = delete;
+  CollisionWorld& operator=(const CollisionWorld&) = delete;
+
+  [[nodiscard]] const std::vector<Obstacle>& obstacles() const { return obstacles_; }
+  [[nodiscard]] const ArmCollisionGeometry& arm() const { return arm_; }
+  [[nodiscard]] const RobotParams& robot() const { return robot_; }
+
+  /// Minimum distance from the arm at joint angles q to every obstacle (distance +inf, obstacle
+  /// = obstacles().size() without obstacles).
+  [[nodiscard]] Clearance clearance(const Vec2& q) const;
+  /// clearance(q).distance < margin.
+  [[nodiscard]] bool in_collision(const Vec2& q) const;
+  /// An upper bound on how far any point of the arm moves [m] when the joints move along the
+  /// straight joint-space segment from q to q + dq: |dq1| (l1 + l2 + r) + |dq2| (l2 + r), r the
+  /// largest radius. Clearance is 1-Lipschitz in that displacement.
+  [[nodiscard]] double sweep_bound(const Vec2& dq) const;
+  /// A sentence naming the contact: "link 2 touches obstacle 'shelf' at (x, y, z) mm (clearance
+  /// 4.2 mm < margin 10.0 mm)".
+  [[nodiscard]] std::string describe(const Clearance& c) const;
+
+ private:
+  struct Impl;
+  RobotParams robot_;
+  ArmCollisionGeometry arm_;
+  std::vector<Obstacle> obstacles_;
+  std::unique_ptr<Impl> impl_;
+};
+
+/// Even-odd ray parity: whether `p` lies inside the closed surface `mesh`.
+[[nodiscard]] bool point_inside_mesh(const TriangleMesh& mesh, const Eigen::Vector3d& p);
+
+/// Whether every edge of `mesh` is shared by exactly two triangles (vertices compared exactly).
+[[nodiscard]] bool is_closed(const TriangleMesh& mesh);
+
+/// The part of `mesh` within the slab |z| <= half_thickness, projected onto the plane z = 0: one
+/// convex polygon (3 to 5 points) per triangle that reaches into the slab [m]. Used to draw what
+/// the arm can hit.
+[[nodiscard]] std::vector<std::vector<Vec2>> slab_cross_section(const TriangleMesh& mesh,
+                                                                double half_thickness);
+
+}  // namespace armop::planner

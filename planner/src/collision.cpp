@@ -1,0 +1,498 @@
+#include "armop/planner/collision.hpp"
+
+#include <assimp/postprocess.h>
+#include <assimp/scene.h>
+
+#include <algorithm>
+#include <assimp/Importer.hpp>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fcl/geometry/bvh/BVH_model.h>
+#include <fcl/geometry/shape/box.h>
+#include <fcl/geometry/shape/capsule.h>
+#include <fcl/geometry/shape/cylinder.h>
+#include <fcl/geometry/shape/sphere.h>
+#include <fcl/math/bv/OBBRSS.h>
+#include <fcl/narrowphase/collision.h>
+#include <fcl/narrowphase/collision_object.h>
+#include <fcl/narrowphase/distance.h>
+#include <limits>
+#include <map>
+
+#include "armop/model/kinematics.hpp"
+
+namespace armop::planner {
+
+double ArmCollisionGeometry::slab_half_thickness() const {
+  return std::max({link_radius[0], link_radius[1], tool_radius}) + margin;
+}
+
+void ArmCollisionGeometry::validate() const {
+  const auto check = [](double v, const char* what) {
+    if (!(v >= 0.0) || !std::isfinite(v) || v > 1.0) {
+      throw std::invalid_argument(std::string(what) + ": expected 0 <= value <= 1 m, got " +
+                                  std::to_string(v));
+    }
+  };
+  check(link_radius[0], "link_radius[0]");
+  check(link_radius[1], "link_radius[1]");
+  check(tool_radius, "tool_radius");
+  if (!(margin > 0.0) || !(margin <= 0.5)) {
+    throw std::invalid_argument("margin: expected 0 < value <= 0.5 m, got " +
+                                std::to_string(margin));
+  }
+}
+
+const char* to_string(ObstacleKind kind) {
+  switch (kind) {
+    case ObstacleKind::kMesh: return "mesh";
+    case ObstacleKind::kBox: return "box";
+    case ObstacleKind::kCylinder: return "cylinder";
+    case ObstacleKind::kSphere: return "sphere";
+  }
+  return "?";
+}
+
+const char* to_string(ArmPart part) {
+  switch (part) {
+    case ArmPart::kLink1: return "link 1";
+    case ArmPart::kLink2: return "link 2";
+    case ArmPart::kTool: return "the tool";
+  }
+  return "?";
+}
+
+Eigen::Isometry3d ObstacleSpec::pose() const {
+  const Eigen::Vector3d r = rpy_deg * (RobotParams::kPi / 180.0);
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.linear() = (Eigen::AngleAxisd(r.z(), Eigen::Vector3d::UnitZ()) *
+                Eigen::AngleAxisd(r.y(), Eigen::Vector3d::UnitY()) *
+                Eigen::AngleAxisd(r.x(), Eigen::Vector3d::UnitX()))
+                   .toRotationMatrix();
+  T.translation() = position;
+  return T;
+}
+
+double Obstacle::plane_distance() const {
+  if (bounds.min().z() > 0.0) return bounds.min().z();
+  if (bounds.max().z() < 0.0) return -bounds.max().z();
+  return 0.0;
+}
+
+// --- mesh files -----------------------------------------------------------------------------
+
+namespace {
+
+void collect(const aiScene* scene, const aiNode* node, const aiMatrix4x4& parent,
+             std::map<std::array<double, 3>, int>& index, LoadedMesh& out) {
+  const aiMatrix4x4 T = parent * node->mTransformation;
+  for (unsigned m = 0; m < node->mNumMeshes; ++m) {
+    const aiMesh* mesh = scene->mMeshes[node->mMeshes[m]];
+    std::vector<int> ids(mesh->mNumVertices);
+    for (unsigned v = 0; v < mesh->mNumVertices; ++v) {
+      const aiVector3D p = T * mesh->mVertices[v];
+      const std::array<double, 3> key{p.x, p.y, p.z};
+      const auto [it, fresh] = index.try_emplace(key, static_cast<int>(out.mesh.vertices.size()));
+      if (fresh) out.mesh.vertices.emplace_back(p.x, p.y, p.z);
+      ids[v] = it->second;
+    }
+    for (unsigned f = 0; f < mesh->mNumFaces; ++f) {
+      const aiFace& face = mesh->mFaces[f];
+      if (face.mNumIndices != 3) {
+        ++out.dropped_non_triangles;
+        continue;
+      }
+      out.mesh.triangles.push_back({ids[face.mIndices[0]], ids[face.mIndices[1]],
+                                    ids[face.mIndices[2]]});
+    }
+  }
+  for (unsigned c = 0; c < node->mNumChildren; ++c) collect(scene, node->mChildren[c], T, index, out);
+}
+
+// Drops zero-area triangles (relative to the mesh's size).
+std::size_t drop_degenerate(TriangleMesh& mesh) {
+  Eigen::AlignedBox3d box;
+  for (const auto& v : mesh.vertices) box.extend(v);
+  const double diag = box.isEmpty() ? 0.0 : box.diagonal().norm();
+  const double min_area2 = 1e-12 * diag * diag;
+  const std::size_t before = mesh.triangles.size();
+  std::erase_if(mesh.triangles, [&](const std::array<int, 3>& t) {
+    if (t[0] == t[1] || t[1] == t[2] || t[0] == t[2]) return true;
+    const Eigen::Vector3d n = (mesh.vertices[t[1]] - mesh.vertices[t[0]])
+                                  .cross(mesh.vertices[t[2]] - mesh.vertices[t[0]]);
+    return !(n.norm() > min_area2);
+  });
+  return before - mesh.triangles.size();
+}
+
+}  // namespace
+
+LoadedMesh load_mesh_file(const std::string& path) {
+  std::error_code ec;
+  if (!std::filesystem::exists(path, ec)) throw MeshError(path + ": no such file");
+  if (!std::filesystem::is_regular_file(path, ec)) throw MeshError(path + ": not a regular file");
+  Assimp::Importer importer;
+  std::string ext = std::filesystem::path(path).extension().string();
+  if (ext.empty() || !importer.IsExtensionSupported(ext)) {
+    throw MeshError(path + ": unsupported mesh format '" + ext +
+                    "' (assimp reads STL, OBJ, PLY, COLLADA .dae, glTF 2.0 .gltf/.glb, 3DS, ...)");
+  }
+  const aiScene* scene = importer.ReadFile(path, aiProcess_Triangulate);
+  if (scene == nullptr || scene->mRootNode == nullptr ||
+      (scene->mFlags & AI_SCENE_FLAGS_INCOMPLETE) != 0) {
+    const std::string why = importer.GetErrorString();
+    throw MeshError(path + ": cannot be read as a mesh" + (why.empty() ? "" : ": " + why));
+  }
+  LoadedMesh out;
+  std::map<std::array<double, 3>, int> index;
+  collect(scene, scene->mRootNode, aiMatrix4x4(), index, out);
+  out.dropped_degenerate = drop_degenerate(out.mesh);
+  if (out.mesh.triangles.empty()) {
+    throw MeshError(path + ": the file contains no triangles" +
+                    (out.dropped_degenerate > 0
+                         ? " (" + std::to_string(out.dropped_degenerate) + " degenerate dropped)"
+                         : std::string()));
+  }
+  return out;
+}
+
+// --- obstacles ------------------------------------------------------------------------------
+
+namespace {
+
+TriangleMesh box_mesh(const Eigen::Vector3d& size) {
+  TriangleMesh m;
+  for (int i = 0; i < 8; ++i) {
+    m.vertices.emplace_back((i & 1 ? 0.5 : -0.5) * size.x(), (i & 2 ? 0.5 : -0.5) * size.y(),
+                            (i & 4 ? 0.5 : -0.5) * size.z());
+  }
+  // Two triangles per face, outward normals.
+  m.triangles = {{0, 2, 1}, {1, 2, 3}, {4, 5, 6}, {5, 7, 6}, {0, 1, 4}, {1, 5, 4},
+                 {2, 6, 3}, {3, 6, 7}, {0, 4, 2}, {2, 4, 6}, {1, 3, 5}, {3, 7, 5}};
+  return m;
+}
+
+TriangleMesh cylinder_mesh(double r, double length, int n = 48) {
+  TriangleMesh m;
+  for (int k = 0; k < n; ++k) {
+    const double a = 2.0 * RobotParams::kPi * k / n;
+    m.vertices.emplace_back(r * std::cos(a), r * std::sin(a), -0.5 * length);
+    m.vertices.emplace_back(r * std::cos(a), r * std::sin(a), 0.5 * length);
+  }
+  const int bottom = static_cast<int>(m.vertices.size());
+  m.vertices.emplace_back(0.0, 0.0, -0.5 * length);
+  m.vertices.emplace_back(0.0, 0.0, 0.5 * length);
+  for (int k = 0; k < n; ++k) {
+    const int a0 = 2 * k, a1 = 2 * k + 1, b0 = 2 * ((k + 1) % n), b1 = b0 + 1;
+    m.triangles.push_back({a0, b0, a1});
+    m.triangles.push_back({a1, b0, b1});
+    m.triangles.push_back({bottom, b0, a0});
+    m.triangles.push_back({bottom + 1, a1, b1});
+  }
+  return m;
+}
+
+TriangleMesh sphere_mesh(double r, int rings = 16, int sectors = 32) {
+  TriangleMesh m;
+  m.vertices.emplace_back(0.0, 0.0, -r);
+  for (int i = 1; i < rings; ++i) {
+    const double phi = -0.5 * RobotParams::kPi + RobotParams::kPi * i / rings;
+    for (int k = 0; k < sectors; ++k) {
+      const double a = 2.0 * RobotParams::kPi * k / sectors;
+      m.vertices.emplace_back(r * std::cos(phi) * std::cos(a), r * std::cos(phi) * std::sin(a),
+                              r * std::sin(phi));
+    }
+  }
+  m.vertices.emplace_back(0.0, 0.0, r);
+  const int top = static_cast<int>(m.vertices.size()) - 1;
+  const auto at = [&](int ring, int k) { return 1 + (ring - 1) * sectors + (k % sectors); };
+  for (int k = 0; k < sectors; ++k) {
+    m.triangles.push_back({0, at(1, k + 1), at(1, k)});
+    m.triangles.push_back({top, at(rings - 1, k), at(rings - 1, k + 1)});
+    for (int i = 1; i + 1 < rings; ++i) {
+      m.triangles.push_back({at(i, k), at(i, k + 1), at(i + 1, k)});
+      m.triangles.push_back({at(i + 1, k), at(i, k + 1), at(i + 1, k + 1)});
+    }
+  }
+  return m;
+}
+
+}  // namespace
+
+bool is_closed(const TriangleMesh& mesh) {
+  std::map<std::pair<int, int>, int> uses;
+  for (const auto& t : mesh.triangles) {
+    for (int e = 0; e < 3; ++e) {
+      const int a = t[e], b = t[(e + 1) % 3];
+      ++uses[{std::min(a, b), std::max(a, b)}];
+    }
+  }
+  return !uses.empty() &&
+         std::all_of(uses.begin(), uses.end(), [](const auto& kv) { return kv.second == 2; });
+}
+
+Obstacle make_obstacle(const ObstacleSpec& spec) {
+  Obstacle o;
+  o.spec = spec;
+  switch (spec.kind) {
+    case ObstacleKind::kMesh: {
+      LoadedMesh loaded = load_mesh_file(spec.mesh_path);
+      o.surface = std::move(loaded.mesh);
+      o.dropped_degenerate = loaded.dropped_degenerate;
+      for (auto& v : o.surface.vertices) v = v.cwiseProduct(spec.scale);
+      o.closed = is_closed(o.surface);
+      break;
+    }
+    case ObstacleKind::kBox: o.surface = box_mesh(spec.box); break;
+    case ObstacleKind::kCylinder: o.surface = cylinder_mesh(spec.radius, spec.length); break;
+    case ObstacleKind::kSphere: o.surface = sphere_mesh(spec.radius); break;
+  }
+  if (spec.kind != ObstacleKind::kMesh) o.closed = true;
+  const Eigen::Isometry3d T = spec.pose();
+  for (auto& v : o.surface.vertices) {
+    v = T * v;
+    o.bounds.extend(v);
+  }
+  if (spec.kind == ObstacleKind::kSphere) {  // exact bounds, not the tessellation's
+    o.bounds = Eigen::AlignedBox3d(spec.position - Eigen::Vector3d::Constant(spec.radius),
+                                   spec.position + Eigen::Vector3d::Constant(spec.radius));
+  }
+  return o;
+}
+
+// --- geometry helpers -----------------------------------------------------------------------
+
+namespace {
+
+// Moeller-Trumbore; returns whether the ray p + t d (t > 0) crosses the triangle, and sets
+// `ambiguous` when it passes within a hair of an edge or a vertex.
+bool ray_hits(const Eigen::Vector3d& p, const Eigen::Vector3d& d, const Eigen::Vector3d& a,
+              const Eigen::Vector3d& b, const Eigen::Vector3d& c, bool& ambiguous) {
+  const Eigen::Vector3d e1 = b - a, e2 = c - a;
+  const Eigen::Vector3d h = d.cross(e2);
+  const double det = e1.dot(h);
+  if (std::abs(det) < 1e-14 * e1.norm() * e2.norm()) return false;  // parallel
+  const double inv = 1.0 / det;
+  const Eigen::Vector3d s = p - a;
+  const double u = inv * s.dot(h);
+  const Eigen::Vector3d qv = s.cross(e1);
+  const double v = inv * d.dot(qv);
+  const double t = inv * e2.dot(qv);
+  constexpr double kEps = 1e-9;
+  if (u < -kEps || v < -kEps || u + v > 1.0 + kEps || t <= 0.0) return false;
+  if (u < kEps || v < kEps || u + v > 1.0 - kEps) ambiguous = true;
+  return true;
+}
+
+}  // namespace
+
+bool point_inside_mesh(const TriangleMesh& mesh, const Eigen::Vector3d& p) {
+  // Directions with no special alignment to the axes; a ray that grazes an edge is retried.
+  static const std::array<Eigen::Vector3d, 5> kDirections = {
+      Eigen::Vector3d(0.5773, 0.6212, 0.5298), Eigen::Vector3d(-0.7071, 0.3162, 0.6325),
+      Eigen::Vector3d(0.2673, -0.8018, 0.5345), Eigen::Vector3d(-0.3015, -0.3015, -0.9045),
+      Eigen::Vector3d(0.8729, 0.2182, -0.4364)};
+  int votes_inside = 0, votes = 0;
+  for (const auto& dir : kDirections) {
+    const Eigen::Vector3d d = dir.normalized();
+    bool ambiguous = false;
+    int crossings = 0;
+    for (const auto& t : mesh.triangles) {
+      if (ray_hits(p, d, mesh.vertices[t[0]], mesh.vertices[t[1]], mesh.vertices[t[2]],
+                   ambiguous)) {
+        ++crossings;
+      }
+    }
+    if (ambiguous) continue;
+    ++votes;
+    if (crossings % 2 == 1) ++votes_inside;
+    if (votes == 3) break;
+  }
+  return votes > 0 && 2 * votes_inside > votes;
+}
+
+std::vector<std::vector<Vec2>> slab_cross_section(const TriangleMesh& mesh, double h) {
+  std::vector<std::vector<Vec2>> out;
+  const auto clip = [](const std::vector<Eigen::Vector3d>& poly, double sign, double h) {
+    // Keeps sign * z <= h.
+    std::vector<Eigen::Vector3d> res;
+    for (std::size_t i = 0; i < poly.size(); ++i) {
+      const Eigen::Vector3d& a = poly[i];
+      const Eigen::Vector3d& b = poly[(i + 1) % poly.size()];
+      const double fa = sign * a.z() - h, fb = sign * b.z() - h;
+      if (fa <= 0.0) res.push_back(a);
+      if ((fa < 0.0 && fb > 0.0) || (fa > 0.0 && fb < 0.0)) res.push_back(a + (b - a) * (fa / (fa - fb)));
+    }
+    return res;
+  };
+  for (const auto& t : mesh.triangles) {
+    std::vector<Eigen::Vector3d> poly = {mesh.vertices[t[0]], mesh.vertices[t[1]],
+                                         mesh.vertices[t[2]]};
+    poly = clip(poly, 1.0, h);
+    if (poly.size() >= 3) poly = clip(poly, -1.0, h);
+    if (poly.size() < 3) continue;
+    std::vector<Vec2> flat;
+    for (const auto& v : poly) flat.emplace_back(v.x(), v.y());
+    out.push_back(std::move(flat));
+  }
+  return out;
+}
+
+// --- FCL ------------------------------------------------------------------------------------
+
+struct CollisionWorld::Impl {
+  std::vector<std::shared_ptr<fcl::CollisionObjectd>> objects;
+  std::shared_ptr<fcl::Capsuled> link1, link2;
+  std::shared_ptr<fcl::Sphered> tool;
+};
+
+CollisionWorld::CollisionWorld(const RobotParams& robot, const ArmCollisionGeometry& arm,
+                               std::vector<Obstacle> obstacles)
+    : robot_(robot), arm_(arm), obstacles_(std::move(obstacles)), impl_(std::make_unique<Impl>()) {
+  arm_.validate();
+  for (const Obstacle& o : obstacles_) {
+    std::shared_ptr<fcl::CollisionGeometryd> geom;
+    fcl::Transform3d pose = fcl::Transform3d::Identity();
+    switch (o.spec.kind) {
+      case ObstacleKind::kMesh: {
+        auto bvh = std::make_shared<fcl::BVHModel<fcl::OBBRSSd>>();
+        std::vector<fcl::Vector3d> v(o.surface.vertices.begin(), o.surface.vertices.end());
+        std::vector<fcl::Triangle> t;
+        t.reserve(o.surface.triangles.size());
+        for (const auto& tri : o.surface.triangles) t.emplace_back(tri[0], tri[1], tri[2]);
+        bvh->beginModel(static_cast<int>(t.size()), static_cast<int>(v.size()));
+        bvh->addSubModel(v, t);
+        bvh->endModel();
+        geom = bvh;
+        break;  // vertices are already in the world frame
+      }
+      case ObstacleKind::kBox:
+        geom = std::make_shared<fcl::Boxd>(o.spec.box);
+        pose = o.spec.pose();
+        break;
+      case ObstacleKind::kCylinder:
+        geom = std::make_shared<fcl::Cylinderd>(o.spec.radius, o.spec.length);
+        pose = o.spec.pose();
+        break;
+      case ObstacleKind::kSphere:
+        geom = std::make_shared<fcl::Sphered>(o.spec.radius);
+        pose = o.spec.pose();
+        break;
+    }
+    auto obj = std::make_shared<fcl::CollisionObjectd>(geom, pose);
+    obj->computeAABB();
+    impl_->objects.push_back(std::move(obj));
+  }
+  impl_->link1 = std::make_shared<fcl::Capsuled>(arm_.link_radius[0], robot_.l1);
+  impl_->link2 = std::make_shared<fcl::Capsuled>(arm_.link_radius[1], robot_.l2);
+  impl_->tool = std::make_shared<fcl::Sphered>(arm_.tool_radius);
+}
+
+CollisionWorld::~CollisionWorld() = default;
+
+namespace {
+
+// Capsule frame: centred between a and b (in z = 0), its z axis along b - a.
+fcl::Transform3d capsule_pose(const Vec2& a, const Vec2& b) {
+  const Eigen::Vector3d d3(b.x() - a.x(), b.y() - a.y(), 0.0);
+  const Eigen::Vector3d axis = d3.norm() > 0.0 ? d3.normalized() : Eigen::Vector3d::UnitX();
+  fcl::Transform3d T = fcl::Transform3d::Identity();
+  T.linear().col(0) = Eigen::Vector3d::UnitZ();
+  T.linear().col(1) = axis.cross(Eigen::Vector3d::UnitZ());
+  T.linear().col(2) = axis;
+  T.translation() = Eigen::Vector3d(0.5 * (a.x() + b.x()), 0.5 * (a.y() + b.y()), 0.0);
+  return T;
+}
+
+}  // namespace
+
+Clearance CollisionWorld::clearance(const Vec2& q) const {
+  Clearance best;
+  best.distance = std::numeric_limits<double>::infinity();
+  best.obstacle = obstacles_.size();
+  if (obstacles_.empty()) return best;
+  const JointPoints jp = joint_points(robot_, q);
+  fcl::Transform3d tool_pose = fcl::Transform3d::Identity();
+  tool_pose.translation() = Eigen::Vector3d(jp.tool.x(), jp.tool.y(), 0.0);
+  const std::array<fcl::CollisionObjectd, 3> parts = {
+      fcl::CollisionObjectd(impl_->link1, capsule_pose(jp.shoulder, jp.elbow)),
+      fcl::CollisionObjectd(impl_->link2, capsule_pose(jp.elbow, jp.tool)),
+      fcl::CollisionObjectd(impl_->tool, tool_pose)};
+  const Eigen::Vector3d probe(jp.elbow.x(), jp.elbow.y(), 0.0);
+  for (std::size_t i = 0; i < obstacles_.size(); ++i) {
+    double obstacle_min = std::numeric_limits<double>::infinity();
+    for (std::size_t p = 0; p < parts.size(); ++p) {
+      fcl::DistanceRequestd request(true);
+      fcl::DistanceResultd result;
+      fcl::distance(&parts[p], impl_->objects[i].get(), request, result);
+      double d = std::max(0.0, result.min_distance);
+      if (result.min_distance <= 0.0) {
+        // GJK's distance is not defined in contact; make sure of it with a collision query.
+        fcl::CollisionRequestd creq(1, true);
+        fcl::CollisionResultd cres;
+        fcl::collide(&parts[p], impl_->objects[i].get(), creq, cres);
+        d = 0.0;
+        if (cres.numContacts() > 0) {
+          result.nearest_points[0] = result.nearest_points[1] = cres.getContact(0).pos;
+        }
+      }
+      obstacle_min = std::min(obstacle_min, d);
+      if (d < best.distance) {
+        best.distance = d;
+        best.obstacle = i;
+        best.part = static_cast<ArmPart>(p);
+        best.arm_point = result.nearest_points[0];
+        best.obstacle_point = result.nearest_points[1];
+        best.inside = false;
+      }
+    }
+    // A surface does not report an arm wholly inside it: the arm is connected, so if it does not
+    // touch the surface one of its points tells which side it is on.
+    const Obstacle& o = obstacles_[i];
+    if (o.spec.kind == ObstacleKind::kMesh && o.closed && obstacle_min > 0.0 &&
+        o.bounds.contains(probe) && point_inside_mesh(o.surface, probe)) {
+      if (-obstacle_min < best.distance) {
+        best.distance = -obstacle_min;
+        best.obstacle = i;
+        best.part = ArmPart::kLink1;
+        best.arm_point = probe;
+        best.obstacle_point = probe;
+        best.inside = true;
+      }
+    }
+  }
+  return best;
+}
+
+bool CollisionWorld::in_collision(const Vec2& q) const {
+  return clearance(q).distance < arm_.margin;
+}
+
+double CollisionWorld::sweep_bound(const Vec2& dq) const {
+  const double r = std::max({arm_.link_radius[0], arm_.link_radius[1], arm_.tool_radius});
+  return std::abs(dq[0]) * (robot_.reach() + r) + std::abs(dq[1]) * (robot_.l2 + r);
+}
+
+std::string CollisionWorld::describe(const Clearance& c) const {
+  if (c.obstacle >= obstacles_.size()) return "no obstacle";
+  char buf[512];
+  const Eigen::Vector3d& p = c.obstacle_point;
+  const std::string& name = obstacles_[c.obstacle].spec.name;
+  if (c.inside) {
+    std::snprintf(buf, sizeof buf,
+                  "the arm is inside obstacle '%s' (elbow at (%.1f, %.1f, %.1f) mm, %.1f mm from "
+                  "its surface)",
+                  name.c_str(), p.x() * 1e3, p.y() * 1e3, p.z() * 1e3, -c.distance * 1e3);
+  } else {
+    std::snprintf(buf, sizeof buf,
+                  "%s %s obstacle '%s' at (%.1f, %.1f, %.1f) mm (clearance %.1f mm, margin "
+                  "%.1f mm)",
+                  to_string(c.part), c.distance <= 0.0 ? "touches" : "comes too close to",
+                  name.c_str(), p.x() * 1e3, p.y() * 1e3, p.z() * 1e3, c.distance * 1e3,
+                  arm_.margin * 1e3);
+  }
+  return buf;
+}
+
+}  // namespace armop::planner
