@@ -423,7 +423,7 @@ Clearance CollisionWorld::clearance(const Vec2& q) const {
   for (std::size_t i = 0; i < obstacles_.size(); ++i) {
     double obstacle_min = std::numeric_limits<double>::infinity();
     for (std::size_t p = 0; p < parts.size(); ++p) {
-      fcl::DistanceRequestd request(true);
+      fcl::DistanceRequestd request(true, false, 0.0, 0.0, 1e-9, fcl::GST_INDEP);
       fcl::DistanceResultd result;
       fcl::distance(&parts[p], impl_->objects[i].get(), request, result);
       double d = std::max(0.0, result.min_distance);
