@@ -164,6 +164,8 @@ const std::set<std::tuple<std::string, std::string, std::string>> kEndpoints = {
     {"GET", "/api/runs/{run}/log.mcap", "viewer"},
     {"DELETE", "/api/runs/{run}", "operator"},
     {"POST", "/api/robot/clear-fault", "operator"},
+    {"POST", "/api/modules/{module}/reset", "operator"},
+    {"POST", "/api/modules/{module}/home", "operator"},
 };
 
 /// The pattern with well-formed ids that no object has.
@@ -173,6 +175,8 @@ std::string concrete(std::string path) {
     if (auto at = path.find(p); at != std::string::npos)
       path.replace(at, p.size(), kind + "_00000000abcd");
   }
+  // A module id the simulated backend does not have.
+  if (auto at = path.find("{module}"); at != std::string::npos) path.replace(at, 8, "31");
   return path;
 }
 

@@ -492,8 +492,9 @@ void PowerCubeDriver::configure_modules() {
   }
 }
 
-void PowerCubeDriver::reset_modules() {
+void PowerCubeDriver::reset_modules(int only) {
   for (const ModuleStatus& m : modules_) {
+    if (only != 0 && m.id != only) continue;
     (void)exchange(pc::command_request(m.id, pc::cmd::kReset), pc::cmd::kReset, 0, "RESET");
   }
 }
@@ -514,10 +515,11 @@ void PowerCubeDriver::read_module_states() {
   }
 }
 
-void PowerCubeDriver::home_modules(bool only_unhomed) {
+void PowerCubeDriver::home_modules(bool only_unhomed, int only) {
   read_module_states();
   bool any = false;
   for (const ModuleStatus& m : modules_) {
+    if (only != 0 && m.id != only) continue;
     if (only_unhomed && (m.state & pc::state::kHomeOk) != 0) continue;
     // A halted or faulted module does not home: reset it first.
     (void)exchange(pc::command_request(m.id, pc::cmd::kReset), pc::cmd::kReset, 0, "RESET");
@@ -530,6 +532,7 @@ void PowerCubeDriver::home_modules(bool only_unhomed) {
     read_module_states();
     bool done = true;
     for (const ModuleStatus& m : modules_) {
+      if (only != 0 && m.id != only) continue;
       if ((m.state & pc::state::kFaultMask) != 0) {
         throw Error(ErrorKind::Conflict, "hardware",
                     "module " + std::to_string(m.id) + " faulted while homing: " +
@@ -544,6 +547,17 @@ void PowerCubeDriver::home_modules(bool only_unhomed) {
     bus_.sleep_until(bus_.now() + 0.1);  // the reference drivers poll every 100 ms
   }
   halt_modules();  // homing leaves the modules braked until the loop releases them
+}
+
+bool PowerCubeDriver::acknowledge_fault() {
+  for (const ModuleStatus& m : modules_) {
+    if (!m.state_known || (m.state & (pc::state::kError | pc::state::kFaultMask)) != 0) {
+      return fault_.kind == FaultKind::None;
+    }
+  }
+  fault_ = HardwareFault{};
+  watchdog_fired_.store(false, std::memory_order_release);
+  return true;
 }
 
 void PowerCubeDriver::start() {

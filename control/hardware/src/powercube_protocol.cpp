@@ -219,6 +219,13 @@ std::string describe_state(std::uint32_t s) {
   return out;
 }
 
+std::string describe_short_state(std::uint8_t s) {
+  std::string out = (s & short_state::kNotOk) != 0 ? "not ok (error, not homed or halted)" : "ok";
+  if ((s & short_state::kMotion) != 0) out += ", moving";
+  if ((s & short_state::kRampEnd) != 0) out += ", ramp end";
+  return out;
+}
+
 const char* fault_name(std::uint32_t s) {
   for (const BitName& b : kBits) {
     if (b.fault && (s & b.bit) != 0) return b.name;

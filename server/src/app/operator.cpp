@@ -32,6 +32,8 @@
 #include "armop/control/loop.hpp"
 #include "armop/control/simulated_robot.hpp"
 #include "armop/control/spsc_ring.hpp"
+#include "armop/hardware/backend.hpp"
+#include "armop/hardware/powercube_protocol.hpp"
 #include "armop/model/config_reader.hpp"
 #include "armop/model/error.hpp"
 #include "armop/model/kinematics.hpp"
@@ -232,6 +234,13 @@ class StateSnapshot {
     STEP,
     MAX_STEP,
     PERIOD,
+    IO,        // the last cycle's CAN I/O [s] (read + apply; 0 on the simulated backend)
+    M1_STATE,  // PowerCube modules: the last state word read, the last short state, and
+    M1_SHORT,  // whether the state word is known (0/1)
+    M1_KNOWN,
+    M2_STATE,
+    M2_SHORT,
+    M2_KNOWN,
     kCount
   };
   struct Values {
@@ -294,6 +303,28 @@ struct RunEnd {
   std::uint32_t samples = 0;
 };
 
+// A module command from a caller to the loop thread (between runs); the caller owns it and
+// waits for `done`.
+struct ModuleCommand {
+  enum class Kind { Reset, Home } kind = Kind::Reset;
+  int module = 0;
+  std::string error;  // set by the loop thread before done
+  std::atomic<bool> done{false};
+};
+
+// The robot the loop drives: the simulated plant in-process, or a PowerCube arm on a CAN backend
+// (the in-process emulator, SocketCAN, socketcand).
+struct BackendParts {
+  hardware::BackendSpec spec;
+  std::unique_ptr<control::SimulatedRobot> sim;
+  std::unique_ptr<control::WallClock> sim_clock;
+  std::unique_ptr<hardware::HardwareBackend> hw;
+  control::RobotBackend* robot = nullptr;
+  const control::GroundTruth* truth = nullptr;
+  control::LoopClock* clock = nullptr;
+  std::string description;
+};
+
 struct PlanJob {
   std::string id;
   json request;
@@ -315,8 +346,10 @@ struct Operator::Impl {
   json scene_doc;
 
   // The robot and its loop (loop thread only, after start).
-  control::SimulatedRobot robot;
-  control::WallClock clock;
+  BackendParts backend;
+  control::RobotBackend& robot;
+  control::LoopClock& clock;
+  hardware::PowerCubeDriver* driver = nullptr;  // CAN backends
   control::SpscRing<RunLogRow> samples{8192};
   control::SpscRing<RunEnd> ends{16};
   class RingSink final : public control::SampleSink {
@@ -332,6 +365,8 @@ struct Operator::Impl {
   // Mailbox (callers -> loop): lock-free.
   std::atomic<ActiveRun*> pending{nullptr};
   std::atomic<bool> clear_fault_request{false};
+  std::atomic<ModuleCommand*> module_request{nullptr};
+  std::atomic<bool> module_busy{false};  // a module command is handed over or in progress
   std::atomic<bool> fault{false};
   std::atomic<bool> quit{false};
   std::atomic<bool> loop_exited{false};
@@ -356,6 +391,9 @@ struct Operator::Impl {
   std::mutex shutdown_mutex;
 
   void loop_main();
+  void do_module_command(ModuleCommand& c, bool& braked);  // loop thread, between runs
+  json module_command(ModuleCommand::Kind kind, int id);
+  json modules_doc(const StateSnapshot::Values& v) const;
   void post_end(const RunEnd& end);  // loop thread
   void writer_main();
   void planner_main();
@@ -422,30 +460,70 @@ Vec2 start_pose(const Scene& s) {
   return rest ? *rest : Vec2(0.5 * (s.robot.q_min + s.robot.q_max));
 }
 
+BackendParts make_backend(const Scene& scene, const OperatorOptions& opts) {
+  BackendParts b;
+  b.spec = hardware::BackendSpec::parse(opts.backend == "simulated" ? "sim" : opts.backend);
+  if (!opts.faults.empty() && b.spec.kind != hardware::BackendSpec::Kind::Emulated) {
+    throw Error(ErrorKind::InvalidRequest, "fault",
+                "faults are injected into the in-process emulator (--backend emulated); for "
+                "socketcand give them to armop emulate");
+  }
+  if (!b.spec.hardware()) {
+    b.sim = std::make_unique<control::SimulatedRobot>(scene.robot, scene.plant);
+    b.sim_clock = std::make_unique<control::WallClock>(*b.sim, scene.control.dt);
+    b.robot = b.sim.get();
+    b.truth = b.sim.get();
+    b.clock = b.sim_clock.get();
+    b.description = "simulated plant (in-process)";
+    return b;
+  }
+  hardware::HardwareBackendOptions o;
+  o.hardware = scene.hardware;
+  o.plant = scene.plant;
+  o.start_pose = start_pose(scene);  // the emulated arm rests in its rest pose
+  for (const std::string& f : opts.faults) o.emulator.faults.push_back(hardware::FaultSpec::parse(f));
+  b.hw = std::make_unique<hardware::HardwareBackend>(b.spec, scene.robot, scene.control.dt, o);
+  // Discovery, configuration check, setup, homing: the modules end halted (brakes on).
+  b.hw->driver().start();
+  b.robot = &b.hw->driver();
+  b.truth = b.hw->truth();
+  b.clock = &b.hw->clock();
+  b.description = b.hw->description();
+  return b;
+}
+
 }  // namespace
 
 Operator::Impl::Impl(const OperatorOptions& opts)
     : options(opts),
       scene(load_scene(opts.scene_path)),
       store(opts.data_dir),
-      robot(scene.robot, scene.plant),
-      clock(robot, scene.control.dt),
-      runner(scene.robot, robot, &robot, clock, sink),
+      backend(make_backend(scene, opts)),
+      robot(*backend.robot),
+      clock(*backend.clock),
+      runner(scene.robot, robot, backend.truth, clock, sink),
       hold(scene.robot, scene.control.pid, scene.control.dt) {
-  if (opts.backend != "simulated") {
-    throw Error(ErrorKind::InvalidRequest, "backend",
-                "backend '" + opts.backend +
-                    "' is not available in this build (only the simulated robot; CAN backends "
-                    "come with the hardware issue)");
-  }
   scene_doc = make_scene_doc(scene);
-  // The simulated arm starts at rest in its rest pose, held there.
   const Vec2 q0 = start_pose(scene);
-  Vec4 x0;
-  x0 << q0 + scene.plant.joint_offsets, Vec2::Zero();
-  robot.reset(x0, 0.0);
-  hold.set_target(q0);
-  if (scene.server.idle == "brake") robot.safe_stop();
+  if (backend.sim) {
+    // The simulated arm starts at rest in its rest pose, held there.
+    Vec4 x0;
+    x0 << q0 + scene.plant.joint_offsets, Vec2::Zero();
+    backend.sim->reset(x0, 0.0);
+    hold.set_target(q0);
+    if (scene.server.idle == "brake") robot.safe_stop();
+  } else {
+    // The modules start halted, on their brakes, until a run releases them.
+    driver = &backend.hw->driver();
+    driver->read_module_states();  // as setup left them (halted), for the status
+    runner.set_safe_stop(scene.safe_stop.policy);
+    control::JointState js;
+    if (robot.read_state(js) != control::RobotStatus::Ok) {
+      throw Error(ErrorKind::Io, "backend",
+                  std::string("reading the arm failed: ") + robot.fault_reason());
+    }
+    hold.set_target(js.q);
+  }
   for (const std::string& id : store.aborted_at_open()) {
     last_stop_reason = "run " + id + " was aborted: the server ended while it ran";
   }
@@ -461,8 +539,19 @@ void Operator::Impl::publish_snapshot(Mode m) {
   StateSnapshot::Values v;
   const control::JointState& s = runner.last_measurement();
   const control::LoopTiming& t = runner.timing();
-  const Vec2 qt = robot.true_angles();
+  const Vec2 qt = backend.truth != nullptr ? backend.truth->true_angles() : s.q;
   const Vec2& u = runner.last_command();
+  double io = 0.0;
+  std::array<double, 6> mods{};
+  if (driver != nullptr) {
+    io = driver->stats().last_read_time + driver->stats().last_apply_time;
+    for (std::size_t i = 0; i < 2; ++i) {
+      const hardware::ModuleStatus& ms = driver->modules()[i];
+      mods[3 * i] = static_cast<double>(ms.state);
+      mods[3 * i + 1] = static_cast<double>(ms.short_state);
+      mods[3 * i + 2] = ms.state_known ? 1.0 : 0.0;
+    }
+  }
   v.v = {s.t,
          s.q[0],
          s.q[1],
@@ -482,7 +571,14 @@ void Operator::Impl::publish_snapshot(Mode m) {
          t.max_lateness,
          t.last_step_time,
          t.max_step_time,
-         clock.period()};
+         clock.period(),
+         io,
+         mods[0],
+         mods[1],
+         mods[2],
+         mods[3],
+         mods[4],
+         mods[5]};
   snapshot.write(v);
 }
 
@@ -517,7 +613,8 @@ void Operator::Impl::loop_main() {
   }
   ActiveRun* run = nullptr;
   std::stop_token token;
-  bool braked = scene.server.idle == "brake";
+  // The CAN backends start halted (setup leaves the modules on their brakes).
+  bool braked = scene.server.idle == "brake" || driver != nullptr;
   while (!quit.load(std::memory_order_acquire)) {
     if (run == nullptr) {
       if (ActiveRun* next = pending.exchange(nullptr, std::memory_order_acq_rel)) {
@@ -533,6 +630,9 @@ void Operator::Impl::loop_main() {
           runner.begin(run->program);
         }
       }
+      if (ModuleCommand* c = module_request.exchange(nullptr, std::memory_order_acq_rel)) {
+        do_module_command(*c, braked);
+      }
       if (clear_fault_request.exchange(false, std::memory_order_acq_rel)) {
         if (robot.release() == control::RobotStatus::Ok) {
           fault.store(false, std::memory_order_release);
@@ -543,6 +643,12 @@ void Operator::Impl::loop_main() {
     }
     const bool holding = !braked && !fault.load(std::memory_order_relaxed);
     const control::LoopStatus status = runner.tick(holding ? &hold : nullptr, token);
+    if (run == nullptr && holding && robot.fault_reason()[0] != '\0') {
+      // A fault while holding between runs: halt, latch it.
+      robot.safe_stop();
+      braked = true;
+      fault.store(true, std::memory_order_release);
+    }
     if (run != nullptr && runner.run_samples() == 1 &&
         run->loop_start_ns.load(std::memory_order_relaxed) == 0) {
       run->loop_start_ns.store(wall_ns(), std::memory_order_release);  // just after sample 0
@@ -580,6 +686,27 @@ void Operator::Impl::loop_main() {
         {run, control::LoopStatus::Stopped, "stopped: the server shut down", runner.run_samples()});
   }
   loop_exited.store(true, std::memory_order_release);
+}
+
+void Operator::Impl::do_module_command(ModuleCommand& c, bool& braked) {
+  // Setup calls block and allocate: they run between runs only, never while a run goes.
+  try {
+    if (driver == nullptr) throw Error(ErrorKind::NotFound, "id", "this backend has no modules");
+    driver->safe_stop();  // every module halted (brakes on) before one is touched
+    braked = true;
+    if (c.kind == ModuleCommand::Kind::Reset) {
+      driver->reset_modules(c.module);
+      driver->halt_modules();  // a reset releases the brakes: keep the arm on them
+    } else {
+      driver->home_modules(false, c.module);  // ends halted
+    }
+    driver->read_module_states();
+    if (driver->acknowledge_fault()) fault.store(false, std::memory_order_release);
+  } catch (const std::exception& e) {
+    c.error = e.what();
+  }
+  runner.retime(clock.period());  // the blocking calls took many periods: a fresh time base
+  c.done.store(true, std::memory_order_release);
 }
 
 void Operator::Impl::flush(ActiveRun* run, std::vector<RunLogRow>& rows, control::RunMetrics* m) {
@@ -1026,18 +1153,111 @@ json Operator::Impl::status_doc() const {
                 {"lateness_max", v[StateSnapshot::MAX_LATENESS]},
                 {"step_time", v[StateSnapshot::STEP]},
                 {"step_time_max", v[StateSnapshot::MAX_STEP]}};
+  loop_doc["io_time"] = v[StateSnapshot::IO];
   json faults = json::array();
   if (m == Mode::Fault) faults.push_back(reason.empty() ? "the robot reports a fault" : reason);
+  json backend_doc{{"kind", backend.spec.hardware() ? backend.spec.text : "sim"},
+                   {"description", backend.description},
+                   {"modules", modules_doc(v)}};
   return json{{"server",
                {{"robot", scene.name},
                 {"scene", scene.path},
-                {"backend", options.backend},
+                {"backend", backend.spec.hardware() ? backend.spec.text : "simulated"},
                 {"started_ms", started_ms}}},
+              {"backend", backend_doc},
               {"robot", robot_doc},
               {"run", run_doc},
               {"loop", loop_doc},
               {"faults", faults},
               {"last_stop_reason", reason}};
+}
+
+json Operator::Impl::modules_doc(const StateSnapshot::Values& v) const {
+  namespace pc = hardware::pcube;
+  json out = json::array();
+  if (driver == nullptr) return out;
+  const StateSnapshot::Field fields[2][3] = {
+      {StateSnapshot::M1_STATE, StateSnapshot::M1_SHORT, StateSnapshot::M1_KNOWN},
+      {StateSnapshot::M2_STATE, StateSnapshot::M2_SHORT, StateSnapshot::M2_KNOWN}};
+  for (std::size_t j = 0; j < 2; ++j) {
+    const auto state = static_cast<std::uint32_t>(v[fields[j][0]]);
+    const auto short_state = static_cast<std::uint8_t>(v[fields[j][1]]);
+    const bool known = v[fields[j][2]] != 0.0;
+    char hex[16];
+    std::snprintf(hex, sizeof hex, "0x%08x", state);
+    out.push_back(json{{"id", scene.hardware.modules[j]},
+                       {"joint", j + 1},
+                       {"state", known ? json(hex) : json(nullptr)},
+                       {"state_text", known ? json(pc::describe_state(state)) : json(nullptr)},
+                       {"short_state", short_state},
+                       {"short_state_text", pc::describe_short_state(short_state)},
+                       {"error", known && (state & (pc::state::kError | pc::state::kFaultMask)) != 0},
+                       {"homed", known && (state & pc::state::kHomeOk) != 0},
+                       {"halted", known && (state & pc::state::kHalted) != 0}});
+  }
+  return out;
+}
+
+json Operator::Impl::module_command(ModuleCommand::Kind kind, int id) {
+  if (driver == nullptr) {
+    throw Error(ErrorKind::NotFound, "id",
+                "the " + backend.description + " has no modules (start armop serve with a CAN "
+                "backend: --backend emulated | socketcan:IF | socketcand:HOST:PORT)");
+  }
+  if (id != scene.hardware.modules[0] && id != scene.hardware.modules[1]) {
+    throw Error(ErrorKind::NotFound, "id",
+                "no module " + std::to_string(id) + " (modules " +
+                    std::to_string(scene.hardware.modules[0]) + " and " +
+                    std::to_string(scene.hardware.modules[1]) + ")");
+  }
+  ModuleCommand cmd;
+  cmd.kind = kind;
+  cmd.module = id;
+  {
+    // Under the start lock: no run starts while the command is handed over; start_run refuses
+    // while module_busy.
+    std::lock_guard<std::mutex> start_lock(shutdown_mutex);
+    if (shut_down) throw Error(ErrorKind::Conflict, "", "the server is shutting down");
+    std::lock_guard<std::mutex> lock(runs_mutex);
+    if (current) {
+      throw Error(ErrorKind::Conflict, "",
+                  "run " + current->id + " is active; modules are reset or homed between runs");
+    }
+    if (module_busy.exchange(true)) {
+      throw Error(ErrorKind::Conflict, "", "another module command is in progress");
+    }
+    module_request.store(&cmd, std::memory_order_release);
+  }
+  {
+    struct Idle {
+      std::atomic<bool>& busy;
+      ~Idle() { busy.store(false); }
+    } idle{module_busy};
+    while (!cmd.done.load(std::memory_order_acquire)) {
+      if (loop_exited.load(std::memory_order_acquire)) {
+        ModuleCommand* mine = &cmd;
+        if (module_request.compare_exchange_strong(mine, nullptr)) {
+          throw Error(ErrorKind::Conflict, "", "the server is shutting down");
+        }
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(2));
+    }
+  }
+  if (!cmd.error.empty()) {
+    throw Error(ErrorKind::Conflict, "id",
+                std::string(kind == ModuleCommand::Kind::Reset ? "reset" : "homing") +
+                    " of module " + std::to_string(id) + " failed: " + cmd.error);
+  }
+  // The loop publishes its snapshot after the command: wait for one that has it.
+  const std::uint64_t ticks = static_cast<std::uint64_t>(snapshot.read()[StateSnapshot::TICKS]);
+  for (int i = 0; i < 200 && static_cast<std::uint64_t>(snapshot.read()[StateSnapshot::TICKS]) <= ticks + 1; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(2));
+  }
+  const json mods = modules_doc(snapshot.read());
+  for (const json& mdoc : mods) {
+    if (mdoc["id"].get<int>() == id) return mdoc;
+  }
+  return json::object();
 }
 
 // --- Operator ----------------------------------------------------------------------------------
@@ -1248,6 +1468,9 @@ std::string Operator::start_run(const nlohmann::json& request) {
     if (s.current) {
       throw Error(ErrorKind::Conflict, "", "run " + s.current->id + " is active; stop it first");
     }
+    if (s.module_busy.load()) {
+      throw Error(ErrorKind::Conflict, "", "a module is being reset or homed; try again after it");
+    }
   }
   if (s.fault.load()) {
     throw Error(ErrorKind::Conflict, "",
@@ -1380,6 +1603,9 @@ void Operator::clear_fault() {
   }
   if (s.fault.load()) throw Error(ErrorKind::Conflict, "", "the robot did not clear its fault");
 }
+
+json Operator::reset_module(int id) { return impl_->module_command(ModuleCommand::Kind::Reset, id); }
+json Operator::home_module(int id) { return impl_->module_command(ModuleCommand::Kind::Home, id); }
 
 std::string Operator::status_line() const {
   const json st = impl_->status_doc();

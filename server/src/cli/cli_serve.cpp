@@ -10,6 +10,7 @@
 #include <ctime>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "armop/model/error.hpp"
 #include "armop/server/http_server.hpp"
@@ -27,11 +28,14 @@ struct ServeArgs {
   int port = 8080;
   std::string data = "./armop-data";
   int max_upload_mb = 16;
+  std::string backend = "sim";
+  std::vector<std::string> faults;
 };
 
 const FlagNames kServeFlags = {{"scene", "--scene"}, {"bind", "--bind"},
                                {"port", "--port"},   {"data_dir", "--data"},
-                               {"data", "--data"},   {"max_upload_bytes", "--max-upload-mb"}};
+                               {"data", "--data"},   {"max_upload_bytes", "--max-upload-mb"},
+                               {"backend", "--backend"}, {"fault", "--fault"}};
 
 /// The host part of a URL for the bound address: brackets for IPv6; the wildcard addresses are
 /// not an address a browser can open, loopback is.
@@ -59,6 +63,8 @@ int run_serve(const ServeArgs& a) {
     OperatorOptions op_options;
     op_options.scene_path = a.scene;
     op_options.data_dir = a.data;
+    op_options.backend = a.backend;
+    op_options.faults = a.faults;
     Operator op(op_options);
 
     HttpOptions http_options;
@@ -76,6 +82,8 @@ int run_serve(const ServeArgs& a) {
                 tokens.viewer_token.c_str());
     std::printf("armop serve: listening on %s port %d; Ctrl-C stops the robot and the server\n",
                 a.bind.c_str(), port);
+    std::printf("armop serve: backend %s\n",
+                op.status()["backend"]["description"].get<std::string>().c_str());
     std::fflush(stdout);
     if (!is_loopback_address(a.bind)) {
       std::fprintf(stderr,
@@ -128,6 +136,11 @@ void register_serve(CLI::App& app, CommandList& commands) {
       ->capture_default_str();
   sub->add_option("--max-upload-mb", args->max_upload_mb, "Largest accepted upload [MiB]")
       ->capture_default_str();
+  sub->add_option("--backend", args->backend,
+                  "sim | emulated | socketcan:IF | socketcand:HOST:PORT[:IF] (as armop run)")
+      ->capture_default_str();
+  sub->add_option("--fault", args->faults,
+                  "emulated: inject a fault, e.g. following-error,module=2,after=20s (repeatable)");
   commands.add(sub, [args] { return run_serve(*args); });
 }
 

@@ -98,6 +98,13 @@ bool HostPolicy::accepts_origin(std::string_view origin) const {
 }
 
 bool is_valid_id(std::string_view id, std::string_view kind) {
+  if (kind == "module") {  // a PowerCube CAN id: 1..31 in decimal
+    if (id.empty() || id.size() > 2 || id[0] == '0') return false;
+    if (!std::all_of(id.begin(), id.end(), [](char c) { return c >= '0' && c <= '9'; })) {
+      return false;
+    }
+    return std::stoi(std::string(id)) <= 31;
+  }
   constexpr std::size_t hex_digits = 12;
   if (id.size() != kind.size() + 1 + hex_digits) return false;
   if (id.substr(0, kind.size()) != kind || id[kind.size()] != '_') return false;

@@ -87,7 +87,7 @@ struct Request {
 
 struct Route {
   const char* method;
-  /// Segments; "{path}", "{plan}", "{run}" stand for an id of that kind.
+  /// Segments; "{path}", "{plan}", "{run}", "{module}" stand for an id of that kind.
   const char* pattern;
   Role role;
   BodyKind body;
@@ -398,6 +398,10 @@ void HttpServer::Impl::build_routes() {
          op.clear_fault();
          send_json(r.res, 200, {{"cleared", true}});
        }},
+      {"POST", "/api/modules/{module}/reset", O, none,
+       [this](Request& r) { send_json(r.res, 200, op.reset_module(std::stoi(r.id()))); }},
+      {"POST", "/api/modules/{module}/home", O, none,
+       [this](Request& r) { send_json(r.res, 200, op.home_module(std::stoi(r.id()))); }},
   };
 }
 

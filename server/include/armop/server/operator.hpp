@@ -15,6 +15,7 @@
 #include <nlohmann/json.hpp>
 #include <string>
 #include <string_view>
+#include <vector>
 
 #include "armop/server/event_hub.hpp"
 #include "armop/server/scene.hpp"
@@ -24,8 +25,11 @@ namespace armop {
 struct OperatorOptions {
   std::string scene_path;  ///< scene YAML
   std::string data_dir = "armop-data";
-  /// Backend; only "simulated" exists today (CAN backends come with the hardware issue).
+  /// Backend, as `armop run --backend` takes it: sim (also "simulated") | emulated |
+  /// socketcan:IF | socketcand:HOST:PORT[:IF].
   std::string backend = "simulated";
+  /// emulated only: faults the in-process emulator injects (hardware::FaultSpec text).
+  std::vector<std::string> faults;
 };
 
 class Operator {
@@ -79,6 +83,13 @@ class Operator {
 
   /// Clears a latched backend fault so runs may start again (Conflict if the backend refuses).
   void clear_fault();
+
+  /// PowerCube backends: RESET (clears the module's error bits) or HOME module `id` (its CAN id),
+  /// done by the loop thread between runs; the modules end halted (brakes on). Returns the
+  /// module's status document. NotFound for an unknown module (or a backend without modules),
+  /// Conflict while a run is active or when the module refuses.
+  nlohmann::json reset_module(int id);
+  nlohmann::json home_module(int id);
 
   /// One line for the terminal: robot state, run and progress, tracking error, loop timing,
   /// faults.

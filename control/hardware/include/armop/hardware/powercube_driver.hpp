@@ -83,9 +83,10 @@ class PowerCubeDriver final : public control::RobotBackend {
   void start();
   void check_configuration();
   void configure_modules();
-  void reset_modules();
-  /// Homes every module (or the ones not homed) and polls HOME_OK every 100 ms.
-  void home_modules(bool only_unhomed = false);
+  /// RESET to every module, or to module `only` (its CAN id) when given.
+  void reset_modules(int only = 0);
+  /// Homes every module (or the ones not homed, or module `only`) and polls HOME_OK every 100 ms.
+  void home_modules(bool only_unhomed = false, int only = 0);
   void halt_modules();
   /// Reads every module's state word (for the operator; not during a run).
   void read_module_states();
@@ -96,6 +97,10 @@ class PowerCubeDriver final : public control::RobotBackend {
   void safe_stop() override;
   [[nodiscard]] control::RobotStatus release() override;
   const char* fault_reason() const override { return fault_.kind == FaultKind::None ? "" : fault_.what(); }
+
+  /// After the operator reset the modules: forgets the latched fault when every module's state
+  /// word (read_module_states) is free of error bits. True when the driver is fault-free.
+  bool acknowledge_fault();
 
   /// From another thread: HALT to every module now (the loop stopped ticking).
   void watchdog_halt();

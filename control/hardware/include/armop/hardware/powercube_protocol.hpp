@@ -124,6 +124,8 @@ std::uint8_t short_state_of(std::uint32_t state_word);
 
 /// The state word's set bits in words ("homed, halted, following error"), "" for none.
 std::string describe_state(std::uint32_t state_word);
+/// The short state byte of an extended ack in words ("ok" when no bit is set).
+std::string describe_short_state(std::uint8_t short_state);
 /// The first fault bit of the state word in words ("following error", "power fault"...), or
 /// nullptr when it has none (halted alone is not a fault).
 const char* fault_name(std::uint32_t state_word);
