@@ -11,6 +11,10 @@
 #endif
 
 namespace armop {
+namespace detail {
+planner::ArmCollisionGeometry load_arm_collision(const ConfigNode& n);  // scene_obstacles.cpp
+std::vector<planner::Obstacle> load_obstacles(const ConfigNode& root, const std::string& scene_path);
+}  // namespace detail
 namespace {
 
 DrawingSettings load_drawing(const ConfigNode& n) {
@@ -87,7 +91,7 @@ SafeStopSettings load_safe_stop(const ConfigNode& n) {
 
 Scene from_root(const ConfigNode& root, std::string path) {
   root.expect_only({"name", "description", "robot", "plant", "drawing", "planning", "control",
-                    "camera", "server", "hardware", "safe_stop"});
+                    "camera", "server", "hardware", "safe_stop", "obstacles"});
   Scene s;
   s.path = std::move(path);
   s.name = root.string("name");
@@ -101,6 +105,13 @@ Scene from_root(const ConfigNode& root, std::string path) {
   if (auto v = root.optional_child("server")) s.server = load_server(*v);
   if (auto h = root.optional_child("hardware")) s.hardware = hardware::load_hardware_config(*h);
   if (auto v = root.optional_child("safe_stop")) s.safe_stop = load_safe_stop(*v);
+  if (auto c = root.child("robot").optional_child("collision")) {
+    s.arm_collision = detail::load_arm_collision(*c);
+  }
+  if (root.has("obstacles")) {
+    s.collision = std::make_shared<const planner::CollisionWorld>(
+        s.robot, s.arm_collision, detail::load_obstacles(root, s.path));
+  }
   return s;
 }
 

@@ -11,6 +11,47 @@
 namespace armop::cli {
 namespace {
 
+// The arm's collision geometry and what loaded of each obstacle.
+void print_obstacles(const Scene& s) {
+  const planner::ArmCollisionGeometry& a = s.arm_collision;
+  std::printf(
+      "collision: link radii %.1f / %.1f mm, tool %.1f mm, margin %.1f mm; the arm sweeps "
+      "|z| <= %.1f mm\n",
+      a.link_radius[0] * 1e3, a.link_radius[1] * 1e3, a.tool_radius * 1e3, a.margin * 1e3,
+      a.slab_half_thickness() * 1e3);
+  if (!s.collision) {
+    std::printf("obstacles: none\n");
+    return;
+  }
+  std::printf("obstacles: %zu\n", s.collision->obstacles().size());
+  for (const planner::Obstacle& o : s.collision->obstacles()) {
+    const planner::ObstacleSpec& p = o.spec;
+    std::printf("  %s: ", p.name.c_str());
+    switch (p.kind) {
+      case planner::ObstacleKind::kMesh:
+        std::printf("mesh %s, %zu triangles%s, %s", p.mesh_path.c_str(), o.surface.triangles.size(),
+                    o.dropped_degenerate > 0
+                        ? (" (" + std::to_string(o.dropped_degenerate) + " degenerate dropped)").c_str()
+                        : "",
+                    o.closed ? "closed" : "open surface");
+        break;
+      case planner::ObstacleKind::kBox:
+        std::printf("box %.1f x %.1f x %.1f mm", p.box.x() * 1e3, p.box.y() * 1e3, p.box.z() * 1e3);
+        break;
+      case planner::ObstacleKind::kCylinder:
+        std::printf("cylinder r %.1f mm, length %.1f mm", p.radius * 1e3, p.length * 1e3);
+        break;
+      case planner::ObstacleKind::kSphere: std::printf("sphere r %.1f mm", p.radius * 1e3); break;
+    }
+    const Eigen::Vector3d lo = o.bounds.min() * 1e3, hi = o.bounds.max() * 1e3;
+    std::printf(
+        "; bounds x [%.1f, %.1f] y [%.1f, %.1f] z [%.1f, %.1f] mm; %.1f mm from the arm's "
+        "plane%s\n",
+        lo.x(), hi.x(), lo.y(), hi.y(), lo.z(), hi.z(), o.plane_distance() * 1e3,
+        o.plane_distance() > a.slab_half_thickness() ? " (out of the arm's reach)" : "");
+  }
+}
+
 int print_info(const std::string& scene_path) {
   const Scene s = load_scene(scene_path);
   const RobotParams& p = s.robot;
@@ -35,6 +76,7 @@ int print_info(const std::string& scene_path) {
       "plant mismatch: payload %.3f kg, friction x%.2f, motor constant x%.2f, io delay "
       "%.3f s\n",
       s.plant.payload, s.plant.friction_scale, s.plant.motor_constant_scale, s.plant.io_delay);
+  print_obstacles(s);
   return 0;
 }
 

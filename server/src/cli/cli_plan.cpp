@@ -1,6 +1,7 @@
 // armop plan: a drawn path (SVG) or a point-to-point move into a trajectory CSV (the contract
 // t,q1,q2,qd1,qd2,qdd1,qdd2,u1_ff,u2_ff,x_ee,y_ee). Exit 0 ok, 1 planning failure, 2 bad usage.
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <memory>
 
@@ -15,8 +16,9 @@ namespace {
 struct PlanArgs {
   std::string scene = default_scene_path();
   std::string svg, path_id, elbow, points, svg_origin, svg_scale, from, to, out, tolerance, dt;
+  std::string planner, planning_time, seed;
   double duration = 0.0, time_scale = 1.0;
-  bool have_duration = false;
+  bool have_duration = false, auto_plan = false;
 };
 
 // The library's field names (PlanRequest, planner) as this command's flags.
@@ -33,6 +35,10 @@ const FlagNames kPlanFlags = {
     {"duration", "--duration"},
     {"time_scale", "--time-scale"},
     {"dt", "--dt"},
+    {"auto", "--auto"},
+    {"planner", "--planner"},
+    {"time", "--time"},
+    {"seed", "--seed"},
 };
 
 Vec2 pair_of(const std::string& text, const char* option) {
@@ -71,6 +77,14 @@ int run_plan(const PlanArgs& a) {
   if (a.have_duration) req.duration = a.duration;
   req.time_scale = a.time_scale;
   req.path_id = a.path_id;
+  req.auto_plan = a.auto_plan;
+  req.planner = a.planner;
+  if (!a.planning_time.empty()) req.planning_time = positive_of(a.planning_time, "--time");
+  if (!a.seed.empty()) {
+    const double v = positive_of(a.seed, "--seed");
+    if (v != std::floor(v) || v > 4294967295.0) throw UsageError("--seed: expected an integer >= 1");
+    req.seed = static_cast<std::uint32_t>(v);
+  }
   if (!a.svg.empty()) req.svg.emplace();  // contents are read once the usage is known to be good
   return run_reporting_failures("plan", kPlanFlags, [&] {
     validate_plan_request(req);  // bad usage is reported before any file is read
@@ -78,6 +92,12 @@ int run_plan(const PlanArgs& a) {
     if (!a.svg.empty()) {
       req.svg = read_file(a.svg);
       req.svg_name = a.svg;
+    }
+    if (req.auto_plan) {
+      const planner::AutoPlannedTrajectory planned = plan_auto(scene, req);
+      write_file_atomically(a.out, to_trajectory_csv(planned.planned.trajectory, scene.robot));
+      std::printf("%s\nWrote %s.\n", auto_plan_summary(scene, planned).c_str(), a.out.c_str());
+      return 0;
     }
     const planner::PlannedTrajectory planned = plan(scene, req);
     write_file_atomically(a.out, to_trajectory_csv(planned.trajectory, scene.robot));
@@ -110,6 +130,12 @@ void register_plan(CLI::App& app, CommandList& commands) {
                   "Slow the time-optimal timing down by this factor (>= 1)")
       ->check(CLI::Range(1.0, 1000.0));
   sub->add_option("--dt", a->dt, "Controller period [s] the CSV is sampled at (default: scene)");
+  sub->add_flag("--auto", a->auto_plan,
+                "Plan from --from to --to around the scene's obstacles (OMPL in joint space)");
+  sub->add_option("--planner", a->planner,
+                  "Auto plans: rrtconnect (default), rrtstar, bitstar, prm or kpiece");
+  sub->add_option("--time", a->planning_time, "Auto plans: planning time budget [s] (default 1)");
+  sub->add_option("--seed", a->seed, "Auto plans: random seed, an integer >= 1 (default 1)");
   sub->add_option("--out", a->out, "Output trajectory CSV")->required();
   commands.add(sub, [a] { return run_plan(*a); });
 }

@@ -1,9 +1,11 @@
 #pragma once
 // `armop plan` as a library call: a drawing or two end points plus a scene in, a planned
 // trajectory and its report out. The CLI and (later) the HTTP API are thin fronts over this.
+#include <cstdint>
 #include <optional>
 #include <string>
 
+#include "armop/planner/motion_planner.hpp"
 #include "armop/planner/trajectory_planner.hpp"
 #include "armop/server/scene.hpp"
 
@@ -26,6 +28,11 @@ struct PlanRequest {
   std::optional<double> duration;   ///< [s]
   double time_scale = 1.0;
   std::optional<double> dt;  ///< overrides control.dt [s]
+  /// Plan around the scene's obstacles (OMPL) from `from` to `to` instead of the direct move.
+  bool auto_plan = false;
+  std::string planner;                  ///< auto: rrtconnect (default), rrtstar, bitstar, prm, kpiece
+  std::optional<double> planning_time;  ///< auto: OMPL time budget [s] (default 1)
+  std::optional<std::uint32_t> seed;    ///< auto: random seed (default 1)
   /// Progress reports and cancellation, passed to the planner as they are (see
   /// planner::PlanProgress: the callback runs on the thread that calls plan()). Not owned; null
   /// for none. Never part of the request's meaning: the plan is the same with or without it.
@@ -43,6 +50,20 @@ void validate_plan_request(const PlanRequest& request);
 /// on "path_index" when the drawing has fewer paths than it; Cancelled when request.progress's stop
 /// was requested.
 planner::PlannedTrajectory plan(const Scene& scene, const PlanRequest& request);
+
+/// `armop plan --auto`: around the scene's obstacles (planner::plan_around_obstacles) with the
+/// request's from, to, elbow, planner, planning_time, seed, dt, time_scale and duration. Throws
+/// as plan() does, and PlanningError naming "from", "to" or "time" (see motion_planner.hpp).
+/// Without obstacles in the scene it plans in free space.
+planner::AutoPlannedTrajectory plan_auto(const Scene& scene, const PlanRequest& request);
+
+/// The auto plan's paragraph: plan_summary plus planner, planning time, waypoints, the minimum
+/// clearance and where it is reached.
+std::string auto_plan_summary(const Scene& scene, const planner::AutoPlannedTrajectory& planned);
+
+/// Throws PlanningError (field "trajectory") naming the first contact when `planned` comes closer
+/// to one of the scene's obstacles than the margin (checked densely); nothing without obstacles.
+void check_collisions(const Scene& scene, const planner::PlannedTrajectory& planned, bool drawn);
 
 /// One paragraph for the operator: duration, L, deviation, limit ratios, singularity margin.
 std::string plan_summary(const planner::PlannedTrajectory& planned, bool drawn);

@@ -3,6 +3,7 @@
 // sections later modules read. Loading is all-or-nothing: a Scene exists only if every section
 // parsed and validated; errors name the file, line and key.
 #include <Eigen/Core>
+#include <memory>
 #include <optional>
 #include <string>
 #include <string_view>
@@ -12,6 +13,7 @@
 #include "armop/control/simulated_robot.hpp"
 #include "armop/hardware/hardware_config.hpp"
 #include "armop/model/robot_params.hpp"
+#include "armop/planner/collision.hpp"
 
 namespace armop {
 
@@ -73,6 +75,11 @@ struct Scene {
   ServerSettings server;
   hardware::HardwareConfig hardware;  ///< PowerCube modules and bus (section `hardware:`)
   SafeStopSettings safe_stop;
+  /// The arm's collision geometry (robot.collision: link_radius, tool_radius, margin).
+  planner::ArmCollisionGeometry arm_collision;
+  /// The scene's obstacles (section `obstacles:`, meshes relative to the scene file) with the
+  /// arm's geometry; null when the scene has none. Loaded whole or not at all.
+  std::shared_ptr<const planner::CollisionWorld> collision;
 };
 
 /// Parses scene YAML; `source_name` names it in messages. Throws ConfigError.

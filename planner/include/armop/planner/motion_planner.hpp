@@ -1,0 +1,102 @@
+#pragma once
+// Planning around obstacles (issue 10): OMPL in joint space, timed by the planner's timing engine,
+// densely re-checked.
+//
+// 1. OMPL problem: a RealVectorStateSpace over the joint limits; a state is valid when its
+//    clearance (CollisionWorld) is at least margin + margin / 10; a motion (straight in joint
+//    space) is checked by conservative advancement: from a state of clearance c the next check is
+//    where the arm's sweep bound (CollisionWorld::sweep_bound: |dq1| (reach + r) + |dq2| (l2 + r))
+//    reaches c - margin, so no point of the arm comes closer than the margin anywhere between
+//    checks, however thin an obstacle is. Exact solutions only.
+// 2. The path is shortcut and its redundant vertices removed (PathSimplifier, a fixed sequence of
+//    passes so that a seed gives the same result).
+// 3. Timing: plan_joint_waypoints (a C2 spline through the vertices, limits of the scene).
+// 4. Re-check of the timed trajectory with the same advancement in time (the speed of any arm
+//    point is at most qd1 (reach + r) + qd2 (l2 + r)), never more than `recheck_step` apart: a
+//    spline leaves its waypoints' corridor, so where the trajectory comes closer than the margin,
+//    the midpoints of the polyline's segments around that time are added as waypoints (the
+//    polyline itself keeps the margin) and the path is timed again, until it is clean.
+//
+// Seeding: OMPL's random numbers come from one process-wide seed; calls are serialised by a mutex
+// and each reseeds, so the same inputs and seed give the same plan (except with optimising
+// planners, which use their whole time budget and so depend on the machine's speed).
+//
+// Errors: PlanningError with field "from" (start out of reach or in collision), "to" (goal out
+// of reach or in collision) or "time" (no path within the time limit); Error(Cancelled) when the
+// progress's stop is requested; Error(InvalidRequest, "planner") for an unknown planner name.
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "armop/planner/collision.hpp"
+#include "armop/planner/trajectory_planner.hpp"
+
+namespace armop::planner {
+
+enum class PlannerKind { kRrtConnect, kRrtStar, kBitStar, kPrm, kKpiece };
+[[nodiscard]] const char* to_string(PlannerKind kind);  ///< "rrtconnect", "rrtstar", ...
+/// Parses "rrtconnect", "rrtstar", "bitstar", "prm", "kpiece"; throws Error(InvalidRequest,
+/// "planner") naming the choices otherwise.
+[[nodiscard]] PlannerKind planner_from_string(const std::string& name);
+
+struct AutoPlanOptions {
+  PlannerKind planner = PlannerKind::kRrtConnect;
+  double time_limit = 1.0;  ///< [s] of OMPL planning (shared by the goals tried), > 0
+  std::uint32_t seed = 1;
+  double recheck_step = 0.001;  ///< [s] the longest step of the trajectory re-check, > 0
+  int max_recheck_rounds = 40;  ///< waypoint insertions before giving up
+};
+
+/// The closest approach along a timed trajectory.
+struct TrajectoryClearance {
+  bool clean = true;        ///< clearance >= margin everywhere
+  double min_distance = 0;  ///< [m] smallest clearance of the checked samples
+  double t_min = 0.0;       ///< [s] where
+  Clearance at_min;         ///< the contact there
+  double t_first = 0.0;     ///< [s] first time below the margin (when !clean)
+  Clearance first;          ///< its contact
+  std::size_t checks = 0;   ///< clearance queries made
+};
+
+/// Checks `spline` against `world`: conservative advancement in time (exact in continuous time
+/// given the joint speed bound `qd_bound`), never more than `max_step` apart.
+[[nodiscard]] TrajectoryClearance check_trajectory(const CollisionWorld& world,
+                                                   const JointSpline& spline, const Vec2& qd_bound,
+                                                   double max_step = 0.001);
+
+struct AutoPlanReport {
+  PlannerKind planner = PlannerKind::kRrtConnect;
+  double planning_time = 0.0;  ///< [s] wall time of OMPL planning and simplification
+  double total_time = 0.0;     ///< [s] wall time including timing and re-check
+  std::size_t path_vertices = 0;  ///< of the simplified OMPL path
+  std::size_t waypoints = 0;      ///< timed (after re-check insertions)
+  int recheck_rounds = 0;
+  TrajectoryClearance clearance;  ///< of the final trajectory
+  std::optional<Elbow> goal_elbow;  ///< Cartesian goals: the branch kept
+  std::size_t goals_tried = 0;
+};
+
+struct AutoPlannedTrajectory {
+  PlannedTrajectory planned;
+  AutoPlanReport report;
+  std::vector<Vec2> joint_path;  ///< the timed waypoints [rad]
+};
+
+/// From joint angles `start` to the nearest (shortest timed result) of `goals`, around the
+/// obstacles of `world`. The timing uses world.robot().
+[[nodiscard]] AutoPlannedTrajectory plan_joint_around_obstacles(
+    const CollisionWorld& world, const Vec2& start, const std::vector<Vec2>& goals,
+    const TimingOptions& timing, const AutoPlanOptions& options,
+    const PlanProgress* progress = nullptr);
+
+/// From tool position `from` (IK on `start_elbow`) to tool position `to` (both elbow branches
+/// tried, the shorter timed result kept).
+[[nodiscard]] AutoPlannedTrajectory plan_around_obstacles(const CollisionWorld& world,
+                                                          const Vec2& from, const Vec2& to,
+                                                          Elbow start_elbow,
+                                                          const TimingOptions& timing,
+                                                          const AutoPlanOptions& options,
+                                                          const PlanProgress* progress = nullptr);
+
+}  // namespace armop::planner

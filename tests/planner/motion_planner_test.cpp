@@ -1,0 +1,240 @@
+// OMPL planning around obstacles: a randomized property test (seeded layouts; every returned
+// trajectory checked independently of the planner's own re-check at 1 ms with the margin, its
+// limits and rests at both ends), reproducibility of a seed, the messages for a start or goal in
+// collision and for no path, and the re-check against a brute-force sampling.
+#include "armop/planner/motion_planner.hpp"
+
+#include <gtest/gtest.h>
+
+#include <random>
+
+#include "armop/model/error.hpp"
+#include "armop/model/kinematics.hpp"
+
+namespace armop::planner {
+namespace {
+
+ObstacleSpec sphere(const std::string& name, const Eigen::Vector3d& c, double r) {
+  ObstacleSpec s;
+  s.name = name;
+  s.kind = ObstacleKind::kSphere;
+  s.radius = r;
+  s.position = c;
+  return s;
+}
+
+ObstacleSpec box(const std::string& name, const Eigen::Vector3d& c, const Eigen::Vector3d& size) {
+  ObstacleSpec s;
+  s.name = name;
+  s.kind = ObstacleKind::kBox;
+  s.box = size;
+  s.position = c;
+  return s;
+}
+
+CollisionWorld world_of(const std::vector<ObstacleSpec>& specs) {
+  std::vector<Obstacle> obstacles;
+  for (const auto& s : specs) obstacles.push_back(make_obstacle(s));
+  return CollisionWorld(RobotParams{}, ArmCollisionGeometry{}, std::move(obstacles));
+}
+
+// Independent check at 1 ms: clearance >= margin, limits, rest at both ends.
+void expect_clean_and_within_limits(const CollisionWorld& world, const AutoPlannedTrajectory& p) {
+  const JointSpline& s = p.planned.spline;
+  const RobotParams& robot = world.robot();
+  const double T = s.duration();
+  Vec2 q, qd, qdd;
+  double worst = 1e9;
+  for (double t = 0.0; t <= T + 1e-12; t += 0.001) {
+    s.evaluate(t, q, qd, qdd);
+    worst = std::min(worst, world.clearance(q).distance);
+    ASSERT_TRUE(within_joint_limits(robot, q)) << t;
+    for (int j = 0; j < 2; ++j) {
+      ASSERT_LE(std::abs(qd[j]), robot.qd_max[j] * (1 + 1e-6)) << t;
+      ASSERT_LE(std::abs(qdd[j]), robot.qdd_max[j] * (1 + 1e-6)) << t;
+    }
+  }
+  EXPECT_GE(worst, world.arm().margin);
+  EXPECT_GE(worst, p.report.clearance.min_distance - 1e-3);  // the report's minimum is attained
+  for (double t : {0.0, T}) {
+    s.evaluate(t, q, qd, qdd);
+    EXPECT_LT(qd.norm(), 1e-9) << t;
+    EXPECT_LT(qdd.norm(), 1e-6) << t;
+  }
+  EXPECT_LT(p.planned.report.u_ratio.maxCoeff(), 1.0);
+}
+
+TEST(MotionPlanner, RandomLayoutsGiveCleanTimedTrajectories) {
+  std::mt19937 rng(20261217);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  const RobotParams robot;
+  int solved = 0, attempts = 0;
+  for (int layout = 0; layout < 12; ++layout) {
+    SCOPED_TRACE(layout);
+    // Two to three obstacles in the workspace disc, out of the shoulder's immediate reach.
+    std::vector<ObstacleSpec> specs;
+    const int n = 2 + layout % 2;
+    for (int k = 0; k < n; ++k) {
+      const double a = u(rng) * 2.0 * RobotParams::kPi, d = 0.45 + 0.3 * u(rng);
+      const Eigen::Vector3d c(d * std::cos(a), 0.3 + d * std::sin(a), 0.0);
+      if (k % 2 == 0) specs.push_back(sphere("s" + std::to_string(k), c, 0.04 + 0.05 * u(rng)));
+      else specs.push_back(box("b" + std::to_string(k), c, Eigen::Vector3d(0.05 + 0.1 * u(rng), 0.05 + 0.1 * u(rng), 0.2)));
+    }
+    const CollisionWorld world = world_of(specs);
+    // Random collision-free start and goal in joint space.
+    const auto random_free = [&] {
+      for (;;) {
+        const Vec2 q(robot.q_min[0] + u(rng) * (robot.q_max[0] - robot.q_min[0]),
+                     robot.q_min[1] + u(rng) * (robot.q_max[1] - robot.q_min[1]));
+        if (world.clearance(q).distance > 2.0 * world.arm().margin) return q;
+      }
+    };
+    const Vec2 start = random_free(), goal = random_free();
+    AutoPlanOptions opt;
+    opt.seed = 1 + layout;
+    opt.time_limit = 2.0;
+    ++attempts;
+    try {
+      const AutoPlannedTrajectory p = plan_joint_around_obstacles(world, start, {goal}, {}, opt);
+      ++solved;
+      EXPECT_TRUE(p.report.clearance.clean);
+      EXPECT_LT((p.joint_path.front() - start).norm(), 1e-12);
+      EXPECT_LT((p.joint_path.back() - goal).norm(), 1e-12);
+      Vec2 q, qd, qdd;
+      p.planned.spline.evaluate(p.planned.spline.duration(), q, qd, qdd);
+      EXPECT_LT((q - goal).norm(), 1e-9);
+      expect_clean_and_within_limits(world, p);
+    } catch (const PlanningError& e) {
+      // A layout may separate start and goal (link 1 cannot pass an obstacle within its length);
+      // then the answer must be that no path was found in time.
+      EXPECT_EQ(e.field(), "time") << e.what();
+    }
+  }
+  EXPECT_GE(solved, attempts * 2 / 3);
+}
+
+TEST(MotionPlanner, SameSeedSamePlan) {
+  const CollisionWorld world = world_of({box("wall", {0.45, 0.75, 0.0}, {0.1, 0.3, 0.2})});
+  const Vec2 from(0.35, 0.95), to(-0.3, 0.9);
+  AutoPlanOptions opt;
+  opt.seed = 7;
+  const AutoPlannedTrajectory a = plan_around_obstacles(world, from, to, Elbow::Up, {}, opt);
+  const AutoPlannedTrajectory b = plan_around_obstacles(world, from, to, Elbow::Up, {}, opt);
+  ASSERT_EQ(a.joint_path.size(), b.joint_path.size());
+  for (std::size_t i = 0; i < a.joint_path.size(); ++i) {
+    EXPECT_EQ(a.joint_path[i], b.joint_path[i]) << i;
+  }
+  EXPECT_EQ(a.planned.report.duration, b.planned.report.duration);
+}
+
+TEST(MotionPlanner, FreeSpaceIsTheDirectMove) {
+  const CollisionWorld world = world_of({sphere("far", {0.0, 0.3, 2.0}, 0.1)});
+  AutoPlanOptions opt;
+  const Vec2 a(-0.5, 0.3), b(0.4, -0.6);
+  const AutoPlannedTrajectory p = plan_joint_around_obstacles(world, a, {b}, {}, opt);
+  EXPECT_EQ(p.joint_path.size(), 2u);
+  EXPECT_EQ(p.report.recheck_rounds, 0);
+  // The same as the planner's direct joint-space move.
+  const PlannedTrajectory direct = plan_joint_waypoints(world.robot(), {a, b}, {});
+  EXPECT_NEAR(p.planned.report.duration, direct.report.duration, 1e-12);
+}
+
+TEST(MotionPlanner, StartOrGoalInCollisionIsNamed) {
+  // A box around the tool of the horizontal arm.
+  const CollisionWorld world = world_of({box("crate", {0.7636, 0.3, 0.0}, {0.2, 0.2, 0.2})});
+  const Vec2 blocked(-0.5 * RobotParams::kPi, 0.0), free(0.3, 0.2);
+  try {
+    (void)plan_joint_around_obstacles(world, blocked, {free}, {}, {});
+    ADD_FAILURE();
+  } catch (const PlanningError& e) {
+    EXPECT_EQ(e.field(), "from");
+    EXPECT_NE(std::string(e.what()).find("start is in collision"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("'crate'"), std::string::npos) << e.what();
+  }
+  try {
+    (void)plan_joint_around_obstacles(world, free, {blocked}, {}, {});
+    ADD_FAILURE();
+  } catch (const PlanningError& e) {
+    EXPECT_EQ(e.field(), "to");
+    EXPECT_NE(std::string(e.what()).find("goal is in collision"), std::string::npos) << e.what();
+  }
+  try {
+    (void)plan_around_obstacles(world, Vec2(0.3, 0.3), Vec2(2.0, 0.3), Elbow::Up, {}, {});
+    ADD_FAILURE();
+  } catch (const PlanningError& e) {
+    EXPECT_EQ(e.field(), "to");
+    EXPECT_NE(std::string(e.what()).find("goal"), std::string::npos) << e.what();
+  }
+}
+
+TEST(MotionPlanner, SeparatedGoalRunsOutOfTime) {
+  // A block at the shoulder's height within link 1's length: link 1 can never point at it, and
+  // the joint limits (alpha within +-170 deg) keep it from going round the other way, so the arm
+  // pointing up cannot reach the arm pointing down to the right.
+  const CollisionWorld world = world_of({box("block", {0.4, 0.3, 0.0}, {0.1, 0.1, 0.2})});
+  const Vec2 up(0.0, 0.0), down_right(-2.6, 0.0);
+  ASSERT_GT(world.clearance(up).distance, 0.02);
+  ASSERT_GT(world.clearance(down_right).distance, 0.02);
+  AutoPlanOptions opt;
+  opt.time_limit = 0.2;
+  try {
+    (void)plan_joint_around_obstacles(world, up, {down_right}, {}, opt);
+    ADD_FAILURE();
+  } catch (const PlanningError& e) {
+    EXPECT_EQ(e.field(), "time");
+    EXPECT_NE(std::string(e.what()).find("no collision-free path found within the planning time"),
+              std::string::npos)
+        << e.what();
+  }
+  // Down to the left is on the same side of the block: found.
+  const AutoPlannedTrajectory p = plan_joint_around_obstacles(world, up, {Vec2(2.6, 0.0)}, {}, opt);
+  expect_clean_and_within_limits(world, p);
+}
+
+TEST(MotionPlanner, RecheckAgreesWithBruteForceSampling) {
+  const CollisionWorld world = world_of({sphere("ball", {0.3, 0.75, 0.0}, 0.08)});
+  // A direct move that sweeps link 2 through the ball.
+  const PlannedTrajectory p = plan_joint_waypoints(world.robot(), {Vec2(-0.9, -0.6), Vec2(0.9, -0.2)}, {});
+  const TrajectoryClearance c = check_trajectory(world, p.spline, world.robot().qd_max);
+  double first = -1.0;
+  Vec2 q, qd, qdd;
+  for (double t = 0.0; t <= p.spline.duration(); t += 1e-4) {
+    p.spline.evaluate(t, q, qd, qdd);
+    if (world.clearance(q).distance < world.arm().margin) {
+      first = t;
+      break;
+    }
+  }
+  ASSERT_GE(first, 0.0) << "the move should collide";
+  EXPECT_FALSE(c.clean);
+  EXPECT_NEAR(c.t_first, first, 1.1e-3);
+  EXPECT_LT(c.checks, static_cast<std::size_t>(p.spline.duration() / 1e-3) + 2);
+}
+
+TEST(MotionPlanner, UnknownPlannerIsInvalidRequest) {
+  EXPECT_EQ(planner_from_string("bitstar"), PlannerKind::kBitStar);
+  try {
+    (void)planner_from_string("astar");
+    ADD_FAILURE();
+  } catch (const Error& e) {
+    EXPECT_EQ(e.kind(), ErrorKind::InvalidRequest);
+    EXPECT_EQ(e.field(), "planner");
+  }
+}
+
+TEST(MotionPlanner, EveryPlannerFindsAPathAroundAWall) {
+  const CollisionWorld world = world_of({box("wall", {0.45, 0.75, 0.0}, {0.1, 0.3, 0.2})});
+  for (PlannerKind k : {PlannerKind::kRrtConnect, PlannerKind::kRrtStar, PlannerKind::kBitStar,
+                        PlannerKind::kPrm, PlannerKind::kKpiece}) {
+    SCOPED_TRACE(to_string(k));
+    AutoPlanOptions opt;
+    opt.planner = k;
+    opt.time_limit = 0.3;
+    const AutoPlannedTrajectory p =
+        plan_around_obstacles(world, Vec2(0.35, 0.95), Vec2(-0.3, 0.9), Elbow::Up, {}, opt);
+    expect_clean_and_within_limits(world, p);
+  }
+}
+
+}  // namespace
+}  // namespace armop::planner
