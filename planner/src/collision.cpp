@@ -420,9 +420,26 @@ Clearance CollisionWorld::clearance(const Vec2& q) const {
       fcl::CollisionObjectd(impl_->link2, capsule_pose(jp.elbow, jp.tool)),
       fcl::CollisionObjectd(impl_->tool, tool_pose)};
   const Eigen::Vector3d probe(jp.elbow.x(), jp.elbow.y(), 0.0);
+  // Axis-aligned boxes of the parts: their distance to an obstacle's bounds is a lower bound on
+  // the exact distance, so pairs that cannot beat the best so far skip FCL.
+  const auto part_box = [](const Vec2& a, const Vec2& b, double r) {
+    Eigen::AlignedBox3d box(Eigen::Vector3d(a.x(), a.y(), 0.0));
+    box.extend(Eigen::Vector3d(b.x(), b.y(), 0.0));
+    box.min().array() -= r;
+    box.max().array() += r;
+    return box;
+  };
+  const std::array<Eigen::AlignedBox3d, 3> boxes = {
+      part_box(jp.shoulder, jp.elbow, arm_.link_radius[0]),
+      part_box(jp.elbow, jp.tool, arm_.link_radius[1]), part_box(jp.tool, jp.tool, arm_.tool_radius)};
   for (std::size_t i = 0; i < obstacles_.size(); ++i) {
     double obstacle_min = std::numeric_limits<double>::infinity();
     for (std::size_t p = 0; p < parts.size(); ++p) {
+      const double lower = boxes[p].exteriorDistance(obstacles_[i].bounds);
+      if (lower > 0.0 && lower >= best.distance) {
+        obstacle_min = std::min(obstacle_min, lower);
+        continue;
+      }
       fcl::DistanceRequestd request(true, false, 0.0, 0.0, 1e-9, fcl::GST_INDEP);
       fcl::DistanceResultd result;
       fcl::distance(&parts[p], impl_->objects[i].get(), request, result);

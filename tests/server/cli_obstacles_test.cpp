@@ -99,8 +99,9 @@ TEST(CliObstacles, NoPathGoalInCollisionAndBadUsage) {
 
 TEST(CliObstacles, EveryPlannerFromTheCli) {
   const fs::path dir = test::scratch_dir("obstacles_planners");
-  // PRM and KPIECE need more of a budget than the trees here (PRM also uses all of it).
-  for (const auto& [p, time] : {std::pair{"rrtstar", "0.5"}, std::pair{"bitstar", "0.5"},
+  // The optimising planners (RRT*, BIT*, PRM with the path-length objective) use their whole
+  // budget; KPIECE needs more of one than the trees here.
+  for (const auto& [p, time] : {std::pair{"rrtstar", "1"}, std::pair{"bitstar", "1"},
                                 std::pair{"prm", "1"}, std::pair{"kpiece", "3"}}) {
     SCOPED_TRACE(p);
     const auto r = run_armop("plan " + scene_flag() + " --auto --from 0.6,0.5 --to -0.2,0.7 --planner " +
