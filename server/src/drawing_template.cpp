@@ -294,12 +294,29 @@ void limits_layer(SvgWriter& w, const Scene& scene) {
   w.close_layer();
 }
 
-void obstacles_layer(SvgWriter& w, const std::vector<PlanePolygon>& obstacles) {
+// The request's polygons, then each scene obstacle's cross-section with the slab the arm sweeps
+// (|z| <= largest link radius + margin): the triangles reaching into it, projected (a vertical
+// face projects to its outline).
+void obstacles_layer(SvgWriter& w, const Scene& scene, const std::vector<PlanePolygon>& obstacles) {
   w.open_template_layer("layer_obstacles", "Obstacles (cross-sections)");
+  const std::string style =
+      "fill:#d33c3c;fill-opacity:0.35;" + outline("#a01c1c", w.mapping().length(kLine));
   for (std::size_t i = 0; i < obstacles.size(); ++i) {
-    w.polyline(obstacles[i], true,
-               "fill:#d33c3c;fill-opacity:0.35;" + outline("#a01c1c", w.mapping().length(kLine)),
-               "obstacle" + std::to_string(i + 1));
+    w.polyline(obstacles[i], true, style, "obstacle" + std::to_string(i + 1));
+  }
+  if (scene.collision) {
+    const double h = scene.arm_collision.slab_half_thickness();
+    char slab[96];
+    std::snprintf(slab, sizeof slab, " (within |z| <= %.0f mm of the arm's plane)", h * 1e3);
+    const auto& all = scene.collision->obstacles();
+    for (std::size_t i = 0; i < all.size(); ++i) {
+      const auto polys = planner::slab_cross_section(all[i].surface, h);
+      for (std::size_t k = 0; k < polys.size(); ++k) {
+        w.polyline(polys[k], true, style,
+                   "scene_obstacle" + std::to_string(i + 1) + "_" + std::to_string(k + 1),
+                   all[i].spec.name + slab);
+      }
+    }
   }
   w.close_layer();
 }
@@ -441,7 +458,7 @@ std::string drawing_template_svg(const Scene& scene, const TemplateRequest& requ
   grid_layer(w, rect, request.grid_step);
   workspace_layer(w, scene);
   limits_layer(w, scene);
-  obstacles_layer(w, request.obstacles);
+  obstacles_layer(w, scene, request.obstacles);
   arm_layer(w, scene.robot);
   notes_layer(w, scene, request, rect, default_mapping);
   w.raw(

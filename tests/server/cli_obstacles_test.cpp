@@ -125,6 +125,27 @@ TEST(CliObstacles, DrawingThroughTheShelfIsRejectedNamingTheContact) {
   EXPECT_NE(r.err.find("obstacle 'shelf' at ("), std::string::npos) << r.err;
 }
 
+TEST(CliObstacles, TemplateDrawsEachObstaclesCrossSection) {
+  const fs::path dir = test::scratch_dir("obstacles_template");
+  const std::string out = (dir / "t.svg").string();
+  const auto r = run_armop("template " + scene_flag() + " --out " + out, dir);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const std::string svg = test::slurp(out);
+  for (const char* name : {"shelf", "post", "rock"}) {
+    EXPECT_NE(svg.find(std::string("inkscape:label=\"") + name +
+                       " (within |z| &lt;= 60 mm of the arm's plane)\""),
+              std::string::npos)
+        << name;
+  }
+  // The shelf's board edge at world y = 430 mm appears as SVG y = -430 in the shelf's x range.
+  EXPECT_NE(svg.find(",-430"), std::string::npos);
+  // Without obstacles the layer stays empty.
+  const auto plain = run_armop("template --scene " + test::source_path("scenes/powercube-2dof/scene.yaml") +
+                                   " --out " + out, dir);
+  ASSERT_EQ(plain.exit_code, 0) << plain.err;
+  EXPECT_EQ(test::slurp(out).find("scene_obstacle"), std::string::npos);
+}
+
 TEST(CliObstacles, BrokenMeshNamesTheFileAndTheObstacle) {
   const fs::path dir = test::scratch_dir("obstacles_broken");
   write(dir / "bad.stl", "solid nothing\nendsolid nothing\n");

@@ -39,8 +39,9 @@ struct TemplateRequest {
   /// camera.plane_homography and placed as the bottom layer.
   std::optional<std::string> snapshot;
   std::string snapshot_name;  ///< for messages
-  /// Obstacle cross-sections with the arm's plane [m], each at least 3 finite vertices. Scenes
-  /// carry no obstacles yet; the layer is there, empty, until they do.
+  /// Extra obstacle cross-sections with the arm's plane [m], each at least 3 finite vertices. The
+  /// scene's own obstacles are always drawn: their cross-sections with the slab the arm sweeps
+  /// (planner::slab_cross_section, |z| <= ArmCollisionGeometry::slab_half_thickness()).
   std::vector<PlanePolygon> obstacles;
   double grid_step = 0.05;           ///< grid spacing [m]; labels every second line
   double snapshot_resolution = 1e3;  ///< rectified snapshot pixels per world metre
