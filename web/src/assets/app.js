@@ -269,7 +269,65 @@ function applyStatus(s) {
   $('st-faults').textContent = faults.length ? faults.join('; ') : 'none';
   $('st-faults-wrap').dataset.level = faults.length ? 'error' : 'ok';
   $('clear-fault').hidden = !(faults.length && isOperator());
+  renderBackend(s.backend, l);
   updateControls();
+}
+
+// The backend in words, the cycle's CAN I/O share, and each PowerCube module's state bits with
+// reset and home for operators (between runs).
+function renderBackend(b, l) {
+  const el = $('st-backend');
+  if (!b) { el.textContent = '–'; return; }
+  const io = Number.isFinite(l.io_time) && l.io_time > 0 && l.period
+    ? ` · I/O ${fmt.ms(l.io_time, 2)} ms (${Math.round((100 * l.io_time) / l.period)} % of the cycle)` : '';
+  el.textContent = `${b.kind}${io}`;
+  el.title = b.description || '';
+  const box = $('st-modules');
+  const mods = b.modules || [];
+  box.hidden = mods.length === 0;
+  const key = JSON.stringify([mods, isOperator(), Boolean(app.status && app.status.run)]);
+  if (box.dataset.key === key) return;
+  box.dataset.key = key;
+  box.replaceChildren();
+  for (const m of mods) {
+    const item = document.createElement('span');
+    item.className = 'module';
+    item.dataset.module = String(m.id);
+    item.dataset.level = m.error ? 'error' : 'ok';
+    const name = document.createElement('span');
+    name.className = 'k';
+    name.textContent = `module ${m.id}`;
+    const words = document.createElement('b');
+    words.className = 'module-state';
+    words.textContent = m.state_text || 'state unknown';
+    words.title = `state word ${m.state || '?'}; last ack: ${m.short_state_text}`;
+    item.append(name, words);
+    if (isOperator()) {
+      for (const [action, label] of [['reset', 'Reset'], ['home', 'Home']]) {
+        const btn = document.createElement('button');
+        btn.className = `small secondary module-${action}`;
+        btn.textContent = label;
+        btn.disabled = Boolean(app.status && app.status.run);
+        btn.title = btn.disabled ? 'Modules are reset or homed between runs' : `${label} module ${m.id} (it ends halted, on its brakes)`;
+        btn.addEventListener('click', () => moduleCommand(m.id, action, btn));
+        item.append(btn);
+      }
+    }
+    box.append(item);
+  }
+}
+
+async function moduleCommand(id, action, btn) {
+  btn.disabled = true;
+  try {
+    await app.api.post(`/api/modules/${id}/${action}`);
+    toast(`Module ${id}: ${action === 'reset' ? 'reset' : 'homed'}`);
+  } catch (e) {
+    toast(`Module ${id} could not be ${action === 'reset' ? 'reset' : 'homed'}: ${e.message}`);
+  } finally {
+    btn.disabled = false;
+    refreshStatus();
+  }
 }
 
 function setMode(mode) {

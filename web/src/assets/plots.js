@@ -200,7 +200,7 @@ export class LivePlots {
     if (uMax) this.uMax = uMax;
     this.data = {
       t: [], q1: [], q1d: [], q2: [], q2d: [], qd1: [], qd1d: [], qd2: [], qd2d: [],
-      u1: [], u1ff: [], u2: [], u2ff: [], e: [], cum: [[], [], [], []], timingRaw: [[], [], [], []],
+      u1: [], u1ff: [], u2: [], u2ff: [], e: [], cum: [[], [], [], []], timingRaw: [[], [], [], []], ioSum: 0, ioCount: 0,
     };
     this.consumed = 0;
     this.timing = null;
@@ -223,11 +223,13 @@ export class LivePlots {
       if (parts.some(Boolean)) {
         this.timing = parts;
         const missing = ['estimate', 'build', 'solve', 'I/O'].filter((p, j) => !parts[j]);
-        this.noteEl.textContent = missing.length ? `timing: no ${missing.join(', ')} column in this run` : '';
+        this.baseNote = missing.length ? `timing: no ${missing.join(', ')} column in this run` : '';
+        this.noteEl.textContent = this.baseNote;
       } else {
         // Without per-phase columns the controller's whole step time is the one band to show.
         this.timing = [null, null, timingColumn(s, 'solve_time'), null];
-        this.noteEl.textContent = 'timing: this run records only the whole controller step (shown as "QP solve")';
+        this.baseNote = 'timing: this run records only the whole controller step (shown as "QP solve")';
+        this.noteEl.textContent = this.baseNote;
       }
     }
     const d = this.data;
@@ -247,11 +249,20 @@ export class LivePlots {
         acc += Number.isFinite(v) ? v : 0;
         d.cum[j].push(acc);
       }
+      const io = d.timingRaw[3][d.timingRaw[3].length - 1];
+      if (Number.isFinite(io)) { d.ioSum += io; d.ioCount += 1; }
       if (t < this.xRange[0]) this.xRange[0] = t;
       if (t > this.xRange[1]) this.xRange[1] = t;
     }
     this.consumed = s.contiguous;
     this.dirty = true;
+    // The I/O share of the cycle (CAN backends; the simulated plant has none).
+    if (d.ioCount && d.ioSum > 0 && this.dt) {
+      const mean = d.ioSum / d.ioCount;
+      const share = `I/O mean ${mean.toFixed(2)} ms per cycle, ${Math.round((100 * mean) / (this.dt * 1e3))} % of the ${(this.dt * 1e3).toFixed(0)} ms period`;
+      this.noteEl.textContent = this.baseNote ? `${this.baseNote}; ${share}` : share;
+      this.el.timing.dataset.ioShare = (mean / (this.dt * 1e3)).toFixed(4);
+    }
   }
 
   redraw() {
