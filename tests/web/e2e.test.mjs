@@ -29,8 +29,8 @@ function loadPlaywright() {
 }
 
 /// Starts `armop serve --port 0 --data dir` and resolves with the printed operator and viewer URLs.
-function startServer(exe, dataDir) {
-  const child = spawn(exe, ['serve', '--port', '0', '--data', dataDir], { stdio: ['ignore', 'pipe', 'pipe'] });
+function startServer(exe, dataDir, extra = []) {
+  const child = spawn(exe, ['serve', '--port', '0', '--data', dataDir, ...extra], { stdio: ['ignore', 'pipe', 'pipe'] });
   let out = '';
   const urls = new Promise((resolve, reject) => {
     const timer = setTimeout(() => reject(new Error(`armop serve printed no operator and viewer URL in 30 s:\n${out}`)), 30000);
@@ -218,6 +218,87 @@ test('browser end to end: upload, plan, run, stop, history, CSV, viewer', { time
       // With nothing running, the page shows the last run, filled from GET /api/runs/{id}/samples.
       await viewer.waitForFunction(() => Number(document.querySelector('#plot-q').dataset.points || 0) > 10, null, { timeout: 15000 });
       await shot(viewer, '7-viewer');
+      await viewer.close();
+    });
+
+    assert.deepEqual(problems, [], 'the page reported errors');
+    await page.close();
+  } finally {
+    if (context) await context.close();
+    const exit = await stopServer(server.child);
+    fs.rmSync(tmp, { recursive: true, force: true });
+    assert.equal(exit.code, 0, `armop serve did not exit cleanly on SIGTERM (${JSON.stringify(exit)}):\n${server.output()}`);
+  }
+});
+
+const BROWSER_ARGS = ['--headless', '--no-sandbox', '--disable-gpu', '--disable-quic', '--no-first-run',
+  '--disable-background-networking', '--disable-component-update', '--disable-sync'];
+
+// The same UI on `armop serve --backend emulated`: PowerCube modules on the in-process virtual bus.
+test('browser on the emulated backend: backend, module states in words, reset and home, I/O share', { timeout: 180000 }, async (t) => {
+  const exe = process.env.ARMOP_EXE;
+  assert.ok(exe && fs.existsSync(exe), `ARMOP_EXE must name the armop executable (got "${exe}")`);
+  const { chromium } = loadPlaywright();
+  const tmp = fs.mkdtempSync(path.join(os.tmpdir(), 'armop-web-e2e-hw-'));
+  const server = startServer(exe, path.join(tmp, 'data'), ['--backend', 'emulated']);
+  let context = null;
+  try {
+    const urls = await server.urls;
+    context = await chromium.launchPersistentContext(path.join(tmp, 'profile'), {
+      executablePath: CHROMIUM, headless: true, viewport: { width: 1440, height: 900 }, args: BROWSER_ARGS,
+    });
+    const problems = [];
+    const page = context.pages()[0] || (await context.newPage());
+    page.on('pageerror', (e) => problems.push(`operator: uncaught ${e.message}`));
+
+    await t.test('the status bar names the backend, its I/O share and both modules in words', async () => {
+      await page.goto(urls.operator);
+      await page.waitForSelector('#st-conn[data-level="ok"]', { timeout: 15000 });
+      await page.waitForFunction(() => /emulated/.test(document.querySelector('#st-backend').textContent), null, { timeout: 15000 });
+      await page.waitForFunction(() => /% of the cycle/.test(document.querySelector('#st-backend').textContent), null, { timeout: 15000 });
+      await page.waitForSelector('#st-modules:not([hidden]) .module[data-module="2"]', { timeout: 15000 });
+      for (const id of ['1', '2']) {
+        const words = await page.textContent(`.module[data-module="${id}"] .module-state`);
+        assert.match(words, /homed/, `module ${id}: ${words}`);
+        assert.match(words, /halted/, `module ${id}: ${words}`);
+      }
+      await shot(page, 'hw-1-modules');
+    });
+
+    await t.test('an operator resets and homes a module from the status bar', async () => {
+      let answer = page.waitForResponse((r) => r.url().endsWith('/api/modules/2/reset'));
+      await page.click('.module[data-module="2"] .module-reset');
+      assert.equal((await answer).status(), 200);
+      answer = page.waitForResponse((r) => r.url().endsWith('/api/modules/1/home'));
+      await page.click('.module[data-module="1"] .module-home');
+      assert.equal((await answer).status(), 200);
+      await page.waitForFunction(() => /homed, halted/.test(document.querySelector('.module[data-module="1"] .module-state').textContent), null, { timeout: 15000 });
+    });
+
+    await t.test('a run on the modules: the timing breakdown states the I/O share of the period', async () => {
+      const runId = await page.evaluate(async () => {
+        const auth = { Authorization: `Bearer ${sessionStorage.getItem('armop.token')}`, 'Content-Type': 'application/json' };
+        const plan = await (await fetch('/api/plans', { method: 'POST', headers: auth, body: JSON.stringify({ from: [0.6, 0.2], to: [0.0, 1.0636], duration: 2 }) })).json();
+        for (let i = 0; i < 600; i++) {
+          const p = await (await fetch(`/api/plans/${plan.id}`, { headers: auth })).json();
+          if (p.status === 'done') break;
+          await new Promise((r) => setTimeout(r, 100));
+        }
+        const run = await (await fetch('/api/runs', { method: 'POST', headers: auth, body: JSON.stringify({ plan_id: plan.id }) })).json();
+        return run.id;
+      });
+      assert.match(runId || '', /^run_/);
+      await page.waitForFunction(() => /I\/O mean [0-9.]+ ms per cycle, [0-9]+ % of the 20 ms period/.test(document.querySelector('#plot-note').textContent), null, { timeout: 60000 });
+      await page.waitForFunction(() => !/running|stopping/.test(document.querySelector('#st-mode').textContent), null, { timeout: 60000 });
+      await shot(page, 'hw-2-run');
+    });
+
+    await t.test('a viewer sees the modules but no reset or home', async () => {
+      const viewer = await context.newPage();
+      viewer.on('pageerror', (e) => problems.push(`viewer: uncaught ${e.message}`));
+      await viewer.goto(urls.viewer);
+      await viewer.waitForSelector('#st-modules:not([hidden]) .module[data-module="1"]', { timeout: 15000 });
+      assert.equal(await viewer.locator('.module-reset, .module-home').count(), 0);
       await viewer.close();
     });
 

@@ -279,7 +279,7 @@ function renderBackend(b, l) {
   const el = $('st-backend');
   if (!b) { el.textContent = '–'; return; }
   const io = Number.isFinite(l.io_time) && l.io_time > 0 && l.period
-    ? ` · I/O ${fmt.ms(l.io_time, 2)} ms (${Math.round((100 * l.io_time) / l.period)} % of the cycle)` : '';
+    ? ` · I/O ${fmt.ms(l.io_time, 2)} ms, ${Math.round((100 * l.io_time) / l.period)} % of the cycle` : '';
   el.textContent = `${b.kind}${io}`;
   el.title = b.description || '';
   const box = $('st-modules');
@@ -321,7 +321,7 @@ async function moduleCommand(id, action, btn) {
   btn.disabled = true;
   try {
     await app.api.post(`/api/modules/${id}/${action}`);
-    toast(`Module ${id}: ${action === 'reset' ? 'reset' : 'homed'}`);
+    toast(`Module ${id}: ${action === 'reset' ? 'reset' : 'homed'} (halted, brakes on)`, 'info');
   } catch (e) {
     toast(`Module ${id} could not be ${action === 'reset' ? 'reset' : 'homed'}: ${e.message}`);
   } finally {
