@@ -1,5 +1,6 @@
 #pragma once
 // Shared by trajectory_planner.cpp and the drawn-path pieces; not part of the public API.
+#include <algorithm>
 #include <cstddef>
 #include <string>
 #include <vector>

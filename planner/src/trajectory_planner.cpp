@@ -36,6 +36,15 @@ void validate_timing(const TimingOptions& t) {
   }
 }
 
+// The operator's duration and time scale, checked before any work with the same checks and
+// errors as the waypoint spline's (which it applies to a move that stands still).
+void validate_time_options(const TimingOptions& timing) {
+  SplineTimingOptions check;
+  check.time_scale = timing.time_scale;
+  check.duration = timing.duration;
+  (void)plan_time_optimal_spline({Vec2::Zero(), Vec2::Zero()}, JointLimits{}, check);
+}
+
 PathLimits path_limits(const RobotParams& model, const TimingOptions& timing) {
   PathLimits l;
   l.qd_max = model.qd_max;
@@ -213,6 +222,7 @@ void throw_below_minimum(double minimum, double requested) {
 PlannedTrajectory joint_waypoints(const RobotParams& model, const std::vector<Vec2>& waypoints,
                                   const TimingOptions& timing, const ProgressRange& progress) {
   validate_timing(timing);
+  validate_time_options(timing);
   progress.report(0.0, "timing");
   const PathLimits limits = path_limits(model, timing);
   TimingOptions fastest = timing;
@@ -228,9 +238,6 @@ PlannedTrajectory joint_waypoints(const RobotParams& model, const std::vector<Ve
                      ? time_spline(model, waypoints, timing)
                      : optimal;
   } else {
-    if (timing.time_scale < 1.0 || !std::isfinite(timing.time_scale)) {
-      (void)time_spline(model, waypoints, timing);  // the same error as without the stretch
-    }
     if (timing.duration && *timing.duration < minimum) throw_below_minimum(minimum, *timing.duration);
     const double factor =
         timing.duration ? *timing.duration / optimal.duration() : stretch * timing.time_scale;
@@ -471,14 +478,7 @@ PlannedTrajectory plan_drawn_path(const RobotParams& model, const std::vector<Se
         "the number of path points must be at least 2, got " + std::to_string(*opt.points),
         "points", ErrorKind::InvalidRequest);
   }
-  {
-    // The operator's timing options are checked before any work (the same checks and errors
-    // as the waypoint spline's).
-    SplineTimingOptions check;
-    check.time_scale = timing.time_scale;
-    check.duration = timing.duration;
-    (void)plan_time_optimal_spline({Vec2::Zero(), Vec2::Zero()}, JointLimits{}, check);
-  }
+  validate_time_options(timing);
   const ProgressRange whole(progress);
   whole.report(0.0, "flattening the drawing");
   detail::DensePath dense;

@@ -572,6 +572,18 @@ TEST_F(HttpApi, DrawnPathPlansAndPlanCancelAnswers) {
   const json plan = plan_and_wait(json{{"path_id", path_id}, {"candidate", "scenario1"}}.dump());
   EXPECT_EQ(plan.value("status", ""), "done") << plan.dump();
   EXPECT_GT(plan["tool_path"].size(), 2u);
+  // Issue 9: the summary carries the time-optimal bound, the ratio and where limits are active.
+  const json& summary = plan["summary"];
+  EXPECT_EQ(summary.value("timing", ""), "near_optimal") << summary.dump();
+  EXPECT_GT(summary.value("bound", 0.0), 0.0);
+  EXPECT_NEAR(summary.value("bound_ratio", 0.0),
+              summary.value("duration", 0.0) / summary.value("bound", 1.0), 1e-9);
+  EXPECT_LE(summary.value("bound_ratio", 9.0), 1.15);
+  EXPECT_GE(summary.value("max_path_deviation", 1.0),
+            std::max(summary.value("executed_deviation", 1.0), summary.value("drawing_deviation", 1.0)));
+  ASSERT_TRUE(summary["active_limits"].is_array());
+  ASSERT_FALSE(summary["active_limits"].empty());
+  EXPECT_TRUE(summary["active_limits"][0].contains("limit"));
   // Cancelling a finished plan is not an error of the request's form; the answer is JSON either
   // way (200, or 409 for a plan past cancelling).
   auto cancel =

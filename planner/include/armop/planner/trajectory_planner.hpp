@@ -1,11 +1,12 @@
 #pragma once
 // From a path or two end points to a sampled, feed-forwarded joint trajectory (paper Section 3.2
-// steps 3-7, eqs. 10-13): inverse kinematics on one elbow branch, timing-optimal joint splines,
-// sampling at the controller period, u_ff by inverse dynamics with the controller's model, and a
+// steps 3-7, eqs. 10-13): inverse kinematics on one elbow branch, near time-optimal timing (TOPP-RA
+// and a C2 spline fitted to it, or the waypoint spline), sampling at the controller period, u_ff by inverse dynamics with the controller's model, and a
 // report of singularity and limit margins. Offline code: everything here allocates and throws
 // armop::Error (PlanningError, or the Error of the timing options) with a sentence an operator can
 // act on and the input at fault: "from", "to", "svg" (the drawing), "points", "tolerance", "dt",
-// "duration", "time_scale", "trajectory" (the result leaves the joint limits). Each entry point
+// "duration", "time_scale", "current_headroom", "trajectory" (the result leaves the joint limits,
+// or even rest needs more current than the headroom). Each entry point
 // takes an optional PlanProgress: progress reports and cancellation for a front end that runs the
 // planner as a job.
 #include <functional>
@@ -44,8 +45,10 @@ struct TimingOptions {
 
 struct DrawnPathOptions {
   Elbow elbow = Elbow::Up;
-  double tolerance = 1e-3;  ///< max deviation of the executed tool path from the drawing [m]
-  std::optional<std::size_t> points;  ///< fixes L instead of choosing it adaptively
+  /// Max distance between the executed tool path and the drawing, both ways (Hausdorff) [m].
+  double tolerance = 1e-3;
+  /// Fixes L: the waypoint spline through L resampled points instead of the near-optimal timing.
+  std::optional<std::size_t> points;
   /// Points where |det J| = l1 l2 |sin beta| falls below this fraction of l1 l2 are rejected as
   /// near-singular (drawn paths only).
   double min_sin_beta = 0.05;
@@ -152,9 +155,14 @@ PlannedTrajectory plan_point_to_point(const RobotParams& model, const Vec2& from
                                       Elbow elbow, const TimingOptions& timing,
                                       const PlanProgress* progress = nullptr);
 
-/// A drawn path (world metres) resampled by arc length into L points, IK per point on one branch
-/// with continuous angles, timed, sampled; L grows until the executed tool path stays within
-/// `path.tolerance` of the drawing (unless path.points fixes it).
+/// A drawn path (world metres) timed near time-optimally (TimingMethod::kNearOptimal): corners
+/// rounded within 0.4 x `path.tolerance`, IK on one branch with continuous angles, TOPP-RA under
+/// the velocity, acceleration and current-headroom limits, a C2 spline fitted to that profile,
+/// knots refined until the executed tool path and the drawing are within the tolerance of each
+/// other both ways; then sampled. `timing.time_scale` stretches that timing; `timing.duration`
+/// keeps the waypoint spline (L resampled points, L grown until the tolerance holds) where it can
+/// meet the duration, else stretches the near-optimal timing; `path.points` asks for the waypoint
+/// spline through that many points. The report carries the exact drawing's time-optimal bound.
 PlannedTrajectory plan_drawn_path(const RobotParams& model, const std::vector<Segment>& drawing,
                                   const DrawnPathOptions& path, const TimingOptions& timing,
                                   const PlanProgress* progress = nullptr);
