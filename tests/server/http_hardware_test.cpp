@@ -171,6 +171,11 @@ TEST_F(HttpHardware, AnInjectedFaultEndsTheRunFaultedHaltedAndResetAndHomeClearI
   ASSERT_FALSE(plan_id.empty());
   const std::string run_id = start_run(plan_id);
   const json run = wait_for_end(run_id);
+  // The test's premise: the run started before the fault's time (else the next release would
+  // clear the fault before the run and this test would say nothing about a fault during a run).
+  const double started_after =
+      (run.value("started_ms", 0.0) - status()["server"]["started_ms"].get<double>()) * 1e-3;
+  ASSERT_LT(started_after, 10.0) << "planning took too long on this machine; raise after=12s";
   ASSERT_EQ(run["outcome"], "faulted") << run.dump();
   const std::string reason = run["stop_reason"];
   EXPECT_NE(reason.find("module 2"), std::string::npos) << reason;
