@@ -407,7 +407,7 @@ fcl::Transform3d capsule_pose(const Vec2& a, const Vec2& b) {
 
 }  // namespace
 
-Clearance CollisionWorld::clearance(const Vec2& q) const {
+Clearance CollisionWorld::clearance(const Vec2& q, double tolerance) const {
   Clearance best;
   best.distance = std::numeric_limits<double>::infinity();
   best.obstacle = obstacles_.size();
@@ -440,10 +440,11 @@ Clearance CollisionWorld::clearance(const Vec2& q) const {
         obstacle_min = std::min(obstacle_min, lower);
         continue;
       }
-      fcl::DistanceRequestd request(true, false, 0.0, 0.0, 1e-9, fcl::GST_INDEP);
+      fcl::DistanceRequestd request(true, false, 0.0, tolerance,
+                                    tolerance > 0.0 ? 0.01 * tolerance : 1e-9, fcl::GST_INDEP);
       fcl::DistanceResultd result;
       fcl::distance(&parts[p], impl_->objects[i].get(), request, result);
-      double d = std::max(0.0, result.min_distance);
+      double d = std::max(0.0, result.min_distance - tolerance);
       if (result.min_distance <= 0.0) {
         // GJK's distance is not defined in contact; make sure of it with a collision query.
         fcl::CollisionRequestd creq(1, true);

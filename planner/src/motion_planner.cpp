@@ -64,6 +64,10 @@ Vec2 to_vec(const ob::State* s) {
 // this much more than the margin, so that every motion out of it can make progress.
 double min_advance(const CollisionWorld& world) { return 0.1 * world.arm().margin; }
 
+// The distance tolerance of the planner's clearance queries (lower bounds, so still exact
+// guarantees): a twentieth of the margin.
+double check_tolerance(const CollisionWorld& world) { return 0.05 * world.arm().margin; }
+
 // Straight joint-space motions checked by conservative advancement (see the header).
 class ClearanceMotionValidator : public ob::MotionValidator {
  public:
@@ -83,7 +87,7 @@ class ClearanceMotionValidator : public ob::MotionValidator {
     const double min_step = min_advance(world_);
     double t = 0.0;
     while (true) {
-      const double c = world_.clearance(a + t * (b - a)).distance;
+      const double c = world_.clearance(a + t * (b - a), check_tolerance(world_)).distance;
       if (c - margin < min_step) {
         fail(s1, s2, t, last_valid);
         return false;
@@ -95,7 +99,7 @@ class ClearanceMotionValidator : public ob::MotionValidator {
       t += (c - margin) / sweep;
       if (t >= 1.0) {
         // The end state must itself be valid (a planner asks for motions into unchecked states).
-        const double ce = world_.clearance(b).distance;
+        const double ce = world_.clearance(b, check_tolerance(world_)).distance;
         if (ce - margin < min_step) {
           fail(s1, s2, 1.0 - (ce > margin ? (ce - margin) / sweep : 0.0), last_valid);
           return false;
@@ -178,7 +182,8 @@ std::optional<std::vector<Vec2>> ompl_path(const CollisionWorld& world, const Ve
   auto si = std::make_shared<ob::SpaceInformation>(space);
   const double needed = world.arm().margin + min_advance(world);
   si->setStateValidityChecker([&world, needed, si_raw = si.get()](const ob::State* s) {
-    return si_raw->satisfiesBounds(s) && world.clearance(to_vec(s)).distance >= needed;
+    return si_raw->satisfiesBounds(s) &&
+           world.clearance(to_vec(s), check_tolerance(world)).distance >= needed;
   });
   si->setMotionValidator(std::make_shared<ClearanceMotionValidator>(si, world));
   si->setup();

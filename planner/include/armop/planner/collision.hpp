@@ -126,7 +126,10 @@ class CollisionWorld {
 
   /// Minimum distance from the arm at joint angles q to every obstacle (distance +inf, obstacle
   /// = obstacles().size() without obstacles).
-  [[nodiscard]] Clearance clearance(const Vec2& q) const;
+  /// With `tolerance` > 0 [m] the distance is a lower bound within `tolerance` of the exact one
+  /// (FCL prunes its mesh traversal by it and GJK stops earlier; the result is reduced by it),
+  /// which is faster: what the planner's checks use.
+  [[nodiscard]] Clearance clearance(const Vec2& q, double tolerance = 0.0) const;
   /// clearance(q).distance < margin.
   [[nodiscard]] bool in_collision(const Vec2& q) const;
   /// An upper bound on how far any point of the arm moves [m] when the joints move along the
