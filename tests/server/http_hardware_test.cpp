@@ -162,6 +162,7 @@ TEST_F(HttpHardware, ARunCompletesOnTheEmulatedModulesWithTheCanIoInEverySample)
   const json st = status();
   EXPECT_EQ(st["robot"]["mode"], "holding") << st.dump();
   EXPECT_TRUE(st["faults"].empty()) << st.dump();
+  for (int id : {1, 2}) EXPECT_FALSE(module(st, id)["halted"].get<bool>()) << st["backend"].dump();
 }
 
 TEST_F(HttpHardware, AnInjectedFaultEndsTheRunFaultedHaltedAndResetAndHomeClearIt) {
@@ -245,6 +246,35 @@ TEST_F(HttpHardware, AnInjectedFaultEndsTheRunFaultedHaltedAndResetAndHomeClearI
   const std::string short_plan = plan(2.0);
   const json again = wait_for_end(start_run(short_plan));
   EXPECT_EQ(again["outcome"], "completed") << again.dump();
+}
+
+TEST_F(HttpHardware, AFaultWhileHoldingBetweenRunsHaltsTheArmAndSaysWhy) {
+  // A short run first: afterwards the scene holds the arm on the modules' currents.
+  start({"--backend", "emulated", "--fault", "power-fault,module=1,after=10s"});
+  const std::string plan_id = plan(2.0);
+  const json run = wait_for_end(start_run(plan_id));
+  ASSERT_EQ(run["outcome"], "completed") << run.dump();
+  json st;
+  for (int i = 0; i < 600; ++i) {
+    st = status();
+    if (st["robot"]["mode"] == "fault") break;
+    std::this_thread::sleep_for(100ms);
+  }
+  ASSERT_EQ(st["robot"]["mode"], "fault") << st.dump();
+  ASSERT_FALSE(st["faults"].empty());
+  const std::string why = st["faults"][0];
+  EXPECT_NE(why.find("between runs"), std::string::npos) << why;
+  EXPECT_NE(why.find("module 1"), std::string::npos) << why;
+  EXPECT_TRUE(module(st, 1)["halted"].get<bool>()) << st["backend"].dump();
+  EXPECT_TRUE(module(st, 2)["halted"].get<bool>()) << st["backend"].dump();
+  for (int id : {1, 2}) {
+    auto r = post("/api/modules/" + std::to_string(id) + "/reset", op_);
+    ASSERT_TRUE(r);
+    EXPECT_EQ(r->status, 200) << r->body;
+  }
+  st = status();
+  EXPECT_EQ(st["robot"]["mode"], "braked") << st.dump();
+  EXPECT_TRUE(st["faults"].empty()) << st.dump();
 }
 
 TEST_F(HttpHardware, ModuleCommandsAre409WhileARunIsActive) {

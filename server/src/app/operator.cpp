@@ -303,6 +303,42 @@ struct RunEnd {
   std::uint32_t samples = 0;
 };
 
+// A short text from the loop thread to readers, lock- and allocation-free (a seqlock over atomic
+// chars): why the backend faulted while the arm stood between runs.
+class SharedText {
+ public:
+  void write(const char* text) {
+    const std::uint32_t s = seq_.load(std::memory_order_relaxed);
+    seq_.store(s + 1, std::memory_order_relaxed);
+    std::atomic_thread_fence(std::memory_order_release);
+    std::size_t i = 0;
+    for (; i + 1 < c_.size() && text[i] != '\0'; ++i) c_[i].store(text[i], std::memory_order_relaxed);
+    c_[i].store('\0', std::memory_order_relaxed);
+    seq_.store(s + 2, std::memory_order_release);
+  }
+  std::string read() const {
+    for (;;) {
+      const std::uint32_t s0 = seq_.load(std::memory_order_acquire);
+      if (s0 & 1U) {
+        std::this_thread::yield();
+        continue;
+      }
+      std::string out;
+      for (const auto& ch : c_) {
+        const char v = ch.load(std::memory_order_relaxed);
+        if (v == '\0') break;
+        out.push_back(v);
+      }
+      std::atomic_thread_fence(std::memory_order_acquire);
+      if (seq_.load(std::memory_order_relaxed) == s0) return out;
+    }
+  }
+
+ private:
+  std::atomic<std::uint32_t> seq_{0};
+  std::array<std::atomic<char>, 200> c_{};
+};
+
 // A module command from a caller to the loop thread (between runs); the caller owns it and
 // waits for `done`.
 struct ModuleCommand {
@@ -367,6 +403,8 @@ struct Operator::Impl {
   std::atomic<bool> clear_fault_request{false};
   std::atomic<ModuleCommand*> module_request{nullptr};
   std::atomic<bool> module_busy{false};  // a module command is handed over or in progress
+  std::atomic<bool> idle_fault{false};   // the latched fault came between runs (idle_fault_text)
+  SharedText idle_fault_text;
   std::atomic<bool> fault{false};
   std::atomic<bool> quit{false};
   std::atomic<bool> loop_exited{false};
@@ -516,7 +554,11 @@ Operator::Impl::Impl(const OperatorOptions& opts)
     // The modules start halted, on their brakes, until a run releases them.
     driver = &backend.hw->driver();
     driver->read_module_states();  // as setup left them (halted), for the status
-    runner.set_safe_stop(scene.safe_stop.policy);
+    // The scene's ramp/hold before a halt; what follows a completed trajectory is the server's
+    // idle policy (server.idle: hold or brake), not a halt.
+    control::SafeStopPolicy policy = scene.safe_stop.policy;
+    policy.stop_at_end = false;
+    runner.set_safe_stop(policy);
     control::JointState js;
     if (robot.read_state(js) != control::RobotStatus::Ok) {
       throw Error(ErrorKind::Io, "backend",
@@ -636,6 +678,7 @@ void Operator::Impl::loop_main() {
       if (clear_fault_request.exchange(false, std::memory_order_acq_rel)) {
         if (robot.release() == control::RobotStatus::Ok) {
           fault.store(false, std::memory_order_release);
+          idle_fault.store(false, std::memory_order_release);
           braked = false;
           hold.set_target(runner.last_measurement().q);
         }
@@ -644,9 +687,11 @@ void Operator::Impl::loop_main() {
     const bool holding = !braked && !fault.load(std::memory_order_relaxed);
     const control::LoopStatus status = runner.tick(holding ? &hold : nullptr, token);
     if (run == nullptr && holding && robot.fault_reason()[0] != '\0') {
-      // A fault while holding between runs: halt, latch it.
-      robot.safe_stop();
+      // A fault while holding between runs: halt, latch it, say why.
+      robot.safe_stop();  // its stop sequence reads the state words that name the fault
+      idle_fault_text.write(robot.fault_reason());
       braked = true;
+      idle_fault.store(true, std::memory_order_release);
       fault.store(true, std::memory_order_release);
     }
     if (run != nullptr && runner.run_samples() == 1 &&
@@ -656,14 +701,19 @@ void Operator::Impl::loop_main() {
     if (run != nullptr && status != control::LoopStatus::Running) {
       const bool ok = status == control::LoopStatus::Completed;
       if (clock.period() != scene.control.dt) runner.retime(scene.control.dt);
-      if (ok && scene.server.idle == "brake") {
+      if (ok && driver != nullptr && !driver->enabled()) {
+        braked = true;  // the modules ended halted
+      } else if (ok && scene.server.idle == "brake") {
         robot.safe_stop();
         braked = true;
       } else if (ok) {
         hold.set_target(runner.last_measurement().q);
       } else {
         braked = true;  // the runner brought the robot to a safe stop
-        if (status == control::LoopStatus::Faulted) fault.store(true, std::memory_order_release);
+        if (status == control::LoopStatus::Faulted) {
+          idle_fault.store(false, std::memory_order_release);
+          fault.store(true, std::memory_order_release);
+        }
       }
       post_end({run, status, runner.stop_reason(), runner.run_samples()});
       run = nullptr;
@@ -701,7 +751,10 @@ void Operator::Impl::do_module_command(ModuleCommand& c, bool& braked) {
       driver->home_modules(false, c.module);  // ends halted
     }
     driver->read_module_states();
-    if (driver->acknowledge_fault()) fault.store(false, std::memory_order_release);
+    if (driver->acknowledge_fault()) {
+      fault.store(false, std::memory_order_release);
+      idle_fault.store(false, std::memory_order_release);
+    }
   } catch (const std::exception& e) {
     c.error = e.what();
   }
@@ -1155,7 +1208,14 @@ json Operator::Impl::status_doc() const {
                 {"step_time_max", v[StateSnapshot::MAX_STEP]}};
   loop_doc["io_time"] = v[StateSnapshot::IO];
   json faults = json::array();
-  if (m == Mode::Fault) faults.push_back(reason.empty() ? "the robot reports a fault" : reason);
+  if (m == Mode::Fault) {
+    if (idle_fault.load(std::memory_order_acquire)) {
+      const std::string why = idle_fault_text.read();
+      faults.push_back("between runs: " + (why.empty() ? std::string("the robot reports a fault") : why));
+    } else {
+      faults.push_back(reason.empty() ? "the robot reports a fault" : reason);
+    }
+  }
   json backend_doc{{"kind", backend.spec.hardware() ? backend.spec.text : "sim"},
                    {"description", backend.description},
                    {"modules", modules_doc(v)}};
