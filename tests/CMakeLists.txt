@@ -39,6 +39,9 @@ target_link_libraries(server_http_api_test PRIVATE PkgConfig::HTTPLIB nlohmann_j
 # --- server_http_hardware_test (owner: hardware) ---
 target_link_libraries(server_http_hardware_test PRIVATE PkgConfig::HTTPLIB nlohmann_json::nlohmann_json)
 # --- end server_http_hardware_test ---
+# --- server_http_obstacles_test (owner: obstacles) ---
+target_link_libraries(server_http_obstacles_test PRIVATE PkgConfig::HTTPLIB nlohmann_json::nlohmann_json)
+# --- end server_http_obstacles_test ---
 
 add_test(NAME layering_check COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/layering_check.sh ${PROJECT_SOURCE_DIR})
 
