@@ -304,18 +304,16 @@ void obstacles_layer(SvgWriter& w, const Scene& scene, const std::vector<PlanePo
   for (std::size_t i = 0; i < obstacles.size(); ++i) {
     w.polyline(obstacles[i], true, style, "obstacle" + std::to_string(i + 1));
   }
-  if (scene.collision) {
-    const double h = scene.arm_collision.slab_half_thickness();
-    char slab[96];
-    std::snprintf(slab, sizeof slab, " (within |z| <= %.0f mm of the arm's plane)", h * 1e3);
-    const auto& all = scene.collision->obstacles();
-    for (std::size_t i = 0; i < all.size(); ++i) {
-      const auto polys = planner::slab_cross_section(all[i].surface, h);
-      for (std::size_t k = 0; k < polys.size(); ++k) {
-        w.polyline(polys[k], true, style,
-                   "scene_obstacle" + std::to_string(i + 1) + "_" + std::to_string(k + 1),
-                   all[i].spec.name + slab);
-      }
+  const double h = scene.arm_collision.slab_half_thickness();
+  char slab[96];
+  std::snprintf(slab, sizeof slab, " (within |z| <= %.0f mm of the arm's plane)", h * 1e3);
+  const std::vector<ObstacleSection> sections = scene_obstacle_sections(scene);
+  for (std::size_t i = 0; i < sections.size(); ++i) {
+    const auto& polys = sections[i].polygons;
+    for (std::size_t k = 0; k < polys.size(); ++k) {
+      w.polyline(polys[k], true, style,
+                 "scene_obstacle" + std::to_string(i + 1) + "_" + std::to_string(k + 1),
+                 sections[i].name + slab);
     }
   }
   w.close_layer();
@@ -416,6 +414,16 @@ void check_snapshot_support(const Scene& scene) {
         (scene.path.empty() ? scene.name : scene.path) +
         " has none (add camera: plane_homography: [9 numbers], image pixels to world metres)");
   }
+}
+
+std::vector<ObstacleSection> scene_obstacle_sections(const Scene& scene) {
+  std::vector<ObstacleSection> out;
+  if (!scene.collision) return out;
+  const double h = scene.arm_collision.slab_half_thickness();
+  for (const auto& o : scene.collision->obstacles()) {
+    out.push_back(ObstacleSection{o.spec.name, planner::slab_cross_section(o.surface, h)});
+  }
+  return out;
 }
 
 Eigen::AlignedBox2d template_world_rect(const Scene& scene, double grid_step) {

@@ -21,6 +21,7 @@
 #include <vector>
 
 #include "cli_runner.hpp"
+#include "http_client.hpp"
 #include "serve_process.hpp"
 
 namespace armop::test {
@@ -65,13 +66,7 @@ class HttpApi : public ::testing::Test {
     op_ = bearer(server_->operator_token());
     viewer_ = bearer(server_->viewer_token());
   }
-  httplib::Client client() const {
-    httplib::Client c("127.0.0.1", server_->port());
-    c.set_connection_timeout(30, 0);
-    c.set_read_timeout(120, 0);
-    c.set_write_timeout(120, 0);
-    return c;
-  }
+  httplib::Client client() const { return loopback_client(server_->port()); }
   std::string host() const { return "127.0.0.1:" + std::to_string(server_->port()); }
 
   std::string upload_scenario1() {

@@ -19,6 +19,7 @@
 #include <vector>
 
 #include "cli_runner.hpp"
+#include "http_client.hpp"
 #include "serve_process.hpp"
 
 namespace armop::test {
@@ -39,13 +40,7 @@ class HttpHardware : public ::testing::Test {
     op_ = bearer(server_->operator_token());
     viewer_ = bearer(server_->viewer_token());
   }
-  httplib::Client client() const {
-    httplib::Client c("127.0.0.1", server_->port());
-    c.set_connection_timeout(30, 0);
-    c.set_read_timeout(120, 0);
-    c.set_write_timeout(120, 0);
-    return c;
-  }
+  httplib::Client client() const { return loopback_client(server_->port()); }
   json status() {
     auto r = client().Get("/api/status", viewer_);
     EXPECT_TRUE(r && r->status == 200);

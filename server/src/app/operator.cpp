@@ -474,7 +474,25 @@ json make_scene_doc(const Scene& s) {
   }
   json drawing{{"origin", vec2_json(s.drawing.origin)}};
   drawing["scale"] = s.drawing.scale ? json(*s.drawing.scale) : json(nullptr);
+  // The obstacles as the template draws them: cross-sections with the slab the arm sweeps.
+  json obstacles = json::array();
+  for (const ObstacleSection& o : scene_obstacle_sections(s)) {
+    json polys = json::array();
+    for (const PlanePolygon& poly : o.polygons) {
+      json pts = json::array();
+      for (const Vec2& v : poly) pts.push_back(vec2_json(v));
+      polys.push_back(std::move(pts));
+    }
+    obstacles.push_back({{"name", o.name}, {"polygons", std::move(polys)}});
+  }
+  const planner::ArmCollisionGeometry& arm = s.arm_collision;
+  json collision{{"link_radius", vec2_json(arm.link_radius)},
+                 {"tool_radius", arm.tool_radius},
+                 {"margin", arm.margin},
+                 {"slab_half_thickness", arm.slab_half_thickness()}};
   return json{{"name", s.name},
+              {"obstacles", std::move(obstacles)},
+              {"collision", std::move(collision)},
               {"description", s.description},
               {"path", s.path},
               {"robot", robot},
@@ -903,11 +921,41 @@ void Operator::Impl::planner_main() {
 
 namespace {
 
-PlanRequest plan_request_from(const json& j, const RunStore& store, std::string& path_id,
+PlanRequest plan_request_from(const json& request, const RunStore& store, std::string& path_id,
                               std::string& candidate) {
+  // {"auto": {"from", "to", "planner"?, "time"?, "seed"?}} is the same as those keys beside
+  // "auto": true.
+  json j = request;
+  if (request.is_object() && request.contains("auto") && request["auto"].is_object()) {
+    j["auto"] = true;
+    for (const auto& [key, value] : request["auto"].items()) {
+      if (key != "from" && key != "to" && key != "planner" && key != "time" && key != "seed") {
+        bad_field("auto." + key, "unknown key in auto (from, to, planner, time, seed)");
+      }
+      if (request.contains(key)) bad_field(key, key + " is given both in auto and beside it");
+      j[key] = value;
+    }
+  }
   only_keys(j, {"path_id", "candidate", "elbow", "tolerance_mm", "duration", "time_scale",
-                "svg_origin", "svg_scale", "from", "to"});
+                "svg_origin", "svg_scale", "from", "to", "auto", "planner", "time", "seed"});
   PlanRequest req;
+  if (j.contains("auto")) {
+    if (!j["auto"].is_boolean()) bad_field("auto", "auto must be true or false");
+    req.auto_plan = j["auto"].get<bool>();
+  }
+  if (auto p = string_field(j, "planner")) {
+    if (p->empty()) bad_field("planner", "planner must not be empty");
+    req.planner = *p;
+  }
+  req.planning_time = number_field(j, "time");
+  if (j.contains("seed")) {
+    const json& sd = j["seed"];
+    if (!sd.is_number_integer() || sd.get<std::int64_t>() < 0 ||
+        sd.get<std::int64_t>() > std::int64_t{0xFFFFFFFF}) {
+      bad_field("seed", "seed must be an integer from 0 to 4294967295");
+    }
+    req.seed = static_cast<std::uint32_t>(sd.get<std::int64_t>());
+  }
   if (auto e = string_field(j, "elbow")) {
     if (*e != "up" && *e != "down") bad_field("elbow", "elbow must be \"up\" or \"down\"");
     req.elbow = elbow_from_string(*e);
@@ -1006,6 +1054,39 @@ json plan_result_json(const planner::PlannedTrajectory& planned, const Scene& sc
                 {"u2_ff", u2}}}};
 }
 
+json point3_json(const Eigen::Vector3d& p) { return json::array({p.x(), p.y(), p.z()}); }
+
+// The auto plan's own figures beside plan_result_json's: its paragraph (auto_plan_summary), the
+// planner's report and the minimum clearance along the trajectory with where it is reached.
+void add_auto_report(json& result, const Scene& scene,
+                     const planner::AutoPlannedTrajectory& planned) {
+  const planner::AutoPlanReport& r = planned.report;
+  json& summary = result["summary"];
+  summary["text"] = auto_plan_summary(scene, planned);
+  json a{{"planner", planner::to_string(r.planner)},
+         {"planning_time", r.planning_time},
+         {"total_time", r.total_time},
+         {"path_vertices", r.path_vertices},
+         {"recheck_rounds", r.recheck_rounds},
+         {"goal_elbow", r.goal_elbow ? json(to_string(*r.goal_elbow)) : json(nullptr)}};
+  json joints = json::array();
+  for (const Vec2& q : planned.joint_path) joints.push_back(vec2_json(q));
+  a["joint_waypoints"] = std::move(joints);
+  summary["auto"] = std::move(a);
+  if (scene.collision && std::isfinite(r.clearance.min_distance)) {
+    const planner::Clearance& c = r.clearance.at_min;
+    summary["clearance"] = {{"min", r.clearance.min_distance},
+                            {"margin", scene.arm_collision.margin},
+                            {"t", r.clearance.t_min},
+                            {"part", planner::to_string(c.part)},
+                            {"obstacle", scene.collision->obstacles()[c.obstacle].spec.name},
+                            {"arm_point", point3_json(c.arm_point)},
+                            {"obstacle_point", point3_json(c.obstacle_point)}};
+  } else {
+    summary["clearance"] = nullptr;
+  }
+}
+
 json error_json(const std::exception& e) {
   if (const auto* err = dynamic_cast<const Error*>(&e)) {
     return json{{"error", err->what()}, {"kind", to_string(err->kind())}, {"field", err->field()}};
@@ -1044,10 +1125,19 @@ void Operator::Impl::run_plan(const PlanJob& job) {
       }
     };
     req.progress = &hook;
-    const planner::PlannedTrajectory planned = ::armop::plan(scene, req);
-    const json result = plan_result_json(planned, scene, req.svg.has_value());
-    store.update_plan(job.id, "done", result.dump(),
-                      to_trajectory_csv(planned.trajectory, scene.robot));
+    json result;
+    std::string csv;
+    if (req.auto_plan) {
+      const planner::AutoPlannedTrajectory planned = plan_auto(scene, req);
+      result = plan_result_json(planned.planned, scene, false);
+      add_auto_report(result, scene, planned);
+      csv = to_trajectory_csv(planned.planned.trajectory, scene.robot);
+    } else {
+      const planner::PlannedTrajectory planned = ::armop::plan(scene, req);
+      result = plan_result_json(planned, scene, req.svg.has_value());
+      csv = to_trajectory_csv(planned.trajectory, scene.robot);
+    }
+    store.update_plan(job.id, "done", result.dump(), csv);
     progress("done", 1.0, nullptr);
   } catch (const std::exception& e) {
     const json err = error_json(e);

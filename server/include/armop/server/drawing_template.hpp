@@ -47,6 +47,18 @@ struct TemplateRequest {
   double snapshot_resolution = 1e3;  ///< rectified snapshot pixels per world metre
 };
 
+/// One scene obstacle's cross-section with the slab the arm sweeps (|z| <=
+/// ArmCollisionGeometry::slab_half_thickness()): planner::slab_cross_section of its surface, one
+/// convex polygon per triangle reaching into the slab [m]. Empty when it stays out of the slab.
+struct ObstacleSection {
+  std::string name;
+  std::vector<PlanePolygon> polygons;
+};
+
+/// The scene's obstacles' cross-sections in scene order (none without obstacles): what the
+/// template's obstacles layer and /api/scene draw.
+[[nodiscard]] std::vector<ObstacleSection> scene_obstacle_sections(const Scene& scene);
+
 /// World rectangle the template covers [m]: workspace_bounds (the base and the disc of reach
 /// around the shoulder) plus one grid step, rounded outwards to whole grid steps. Throws
 /// Error{InvalidRequest, "grid_step"} unless grid_step is finite and > 0.
