@@ -116,6 +116,7 @@ function applyScene(scene) {
   $('plan-elbow').value = r.elbow || 'up';
   $('ws-elbow').textContent = r.elbow || 'up';
   $('plan-tol').value = ((scene.planning && scene.planning.tolerance) || 0.001) * 1e3;
+  $('plan-auto').checked = (scene.obstacles || []).length > 0;
   const c = scene.control || {};
   $('run-controller').value = c.controller || 'mpc';
   $('run-prediction').value = c.prediction === 'frozen' ? 'frozen' : 'varying';
@@ -601,6 +602,7 @@ function updateTimingField() {
 const FIELD_INPUT = {
   tolerance_mm: 'plan-tol', duration: 'plan-timing-value', time_scale: 'plan-timing-value',
   elbow: 'plan-elbow', from: 'from-x', to: 'to-x', candidate: 'candidate-select',
+  planner: 'plan-planner', auto: 'plan-auto',
   dt: 'run-dt', horizon: 'run-horizon', controller: 'run-controller', prediction: 'run-prediction',
 };
 
@@ -629,6 +631,10 @@ $('plan-btn').addEventListener('click', async () => {
     }
     body.from = app.picks.from;
     body.to = app.picks.to;
+    if ($('plan-auto').checked) {
+      body.auto = true;
+      body.planner = $('plan-planner').value;
+    }
   } else {
     if (!app.upload) {
       showError($('plan-error'), 'Upload a drawing first (or switch to point to point).');
@@ -733,6 +739,8 @@ function renderPlan() {
 }
 
 function planAdvice(err) {
+  if (err.field === 'trajectory') return '. Tick "avoid obstacles" to plan around it.';
+  if (err.field === 'time') return '. Try another planner, or move the start or the goal.';
   if (err.kind === 'infeasible') return '. Try the other elbow branch, a looser tolerance, a longer duration, or move the path inside the reachable region.';
   if (err.kind === 'invalid_input') return '. Correct the highlighted field and plan again.';
   return '';
@@ -747,6 +755,11 @@ function renderSummary(s) {
   if (Number.isFinite(s.max_path_deviation)) add('max deviation', `${fmt.mm(s.max_path_deviation, 2)} mm`, 'largest distance of the planned tool path from the drawing');
   add('min |det J|', Number.isFinite(s.min_manipulability) ? `${s.min_manipulability.toFixed(4)} m²` : '–',
     'smallest manipulability along the path: near 0 the arm is close to a singular (stretched or folded) pose');
+  if (s.clearance) {
+    add('min clearance', `${fmt.mm(s.clearance.min, 1)} mm`,
+      `at t = ${fmt.secs(s.clearance.t)}: ${s.clearance.part} near '${s.clearance.obstacle}' (margin ${fmt.mm(s.clearance.margin, 0)} mm)`);
+  }
+  if (s.auto) add('planner', `${s.auto.planner}, ${(s.auto.planning_time * 1e3).toFixed(0)} ms`, 'OMPL planner and its planning time');
   add('waypoints / samples', `${s.waypoints ?? '–'} / ${s.samples ?? '–'}`);
   add('over current limit', `${s.samples_over_current_limit ?? 0} samples`, 'feed-forward samples beyond the motor current limit');
   const lim = $('plan-limits');

@@ -17,6 +17,9 @@ const COLORS = {
   tool: '#f472b6',
   from: '#38bdf8',
   to: '#a78bfa',
+  obstacleFill: 'rgba(239,68,68,0.30)',
+  obstacleEdge: 'rgba(248,113,113,0.85)',
+  obstacleLabel: '#fca5a5',
 };
 
 export class Workspace {
@@ -168,6 +171,7 @@ export class Workspace {
       c.lineWidth = 1.5;
       c.stroke();
     }
+    this.drawObstacles();
     // Desired paths.
     for (const p of this.paths) {
       if (p.points.length < 2) continue;
@@ -193,6 +197,35 @@ export class Workspace {
     }
     this.drawPicks();
     this.drawArm();
+  }
+
+  // The scene's obstacles as their cross-sections with the slab the arm sweeps (GET /api/scene
+  // obstacles[].polygons, as the drawing template draws them), each labelled by name.
+  drawObstacles() {
+    const c = this.ctx;
+    for (const o of this.scene.obstacles || []) {
+      let lx = -Infinity, ly = Infinity;
+      for (const poly of o.polygons) {
+        if (poly.length < 3) continue;
+        this.polyline(poly, true);
+        c.fillStyle = COLORS.obstacleFill;
+        c.fill();
+        c.strokeStyle = COLORS.obstacleEdge;
+        c.lineWidth = 1;
+        c.stroke();
+        for (const v of poly) {
+          const [sx, sy] = this.toScreen(v);
+          if (sy < ly) { ly = sy; lx = sx; }
+        }
+      }
+      if (Number.isFinite(ly)) {
+        c.fillStyle = COLORS.obstacleLabel;
+        c.font = '12px system-ui, sans-serif';
+        c.textAlign = 'center';
+        c.fillText(o.name, lx, ly - 4);
+        c.textAlign = 'start';
+      }
+    }
   }
 
   arrowHead(points, color) {
