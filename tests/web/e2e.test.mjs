@@ -234,13 +234,14 @@ test('browser end to end: upload, plan, run, stop, history, CSV, viewer', { time
 const BROWSER_ARGS = ['--headless', '--no-sandbox', '--disable-gpu', '--disable-quic', '--no-first-run',
   '--disable-background-networking', '--disable-component-update', '--disable-sync'];
 
-// The same UI on `armop serve --backend emulated`: PowerCube modules on the in-process virtual bus.
-test('browser on the emulated backend: backend, module states in words, reset and home, I/O share', { timeout: 180000 }, async (t) => {
+// `armop serve extra...` and a browser on it: body({ urls, context, page, problems }) runs the
+// steps; afterwards no page error may have been reported and the server must stop cleanly.
+async function withServedBrowser(prefix, extra, body) {
   const exe = process.env.ARMOP_EXE;
   assert.ok(exe && fs.existsSync(exe), `ARMOP_EXE must name the armop executable (got "${exe}")`);
   const { chromium } = loadPlaywright();
-  const tmp = fs.mkdtempSync(path.join(os.tmpdir(), 'armop-web-e2e-hw-'));
-  const server = startServer(exe, path.join(tmp, 'data'), ['--backend', 'emulated']);
+  const tmp = fs.mkdtempSync(path.join(os.tmpdir(), prefix));
+  const server = startServer(exe, path.join(tmp, 'data'), extra);
   let context = null;
   try {
     const urls = await server.urls;
@@ -250,7 +251,20 @@ test('browser on the emulated backend: backend, module states in words, reset an
     const problems = [];
     const page = context.pages()[0] || (await context.newPage());
     page.on('pageerror', (e) => problems.push(`operator: uncaught ${e.message}`));
+    await body({ urls, context, page, problems });
+    assert.deepEqual(problems, [], 'the page reported errors');
+    await page.close();
+  } finally {
+    if (context) await context.close();
+    const exit = await stopServer(server.child);
+    fs.rmSync(tmp, { recursive: true, force: true });
+    assert.equal(exit.code, 0, `armop serve did not exit cleanly on SIGTERM (${JSON.stringify(exit)}):\n${server.output()}`);
+  }
+}
 
+// The same UI on `armop serve --backend emulated`: PowerCube modules on the in-process virtual bus.
+test('browser on the emulated backend: backend, module states in words, reset and home, I/O share', { timeout: 180000 }, async (t) => {
+  await withServedBrowser('armop-web-e2e-hw-', ['--backend', 'emulated'], async ({ urls, context, page, problems }) => {
     await t.test('the status bar names the backend, its I/O share and both modules in words', async () => {
       await page.goto(urls.operator);
       await page.waitForSelector('#st-conn[data-level="ok"]', { timeout: 15000 });
@@ -301,13 +315,40 @@ test('browser on the emulated backend: backend, module states in words, reset an
       assert.equal(await viewer.locator('.module-reset, .module-home').count(), 0);
       await viewer.close();
     });
+  });
+});
 
-    assert.deepEqual(problems, [], 'the page reported errors');
-    await page.close();
-  } finally {
-    if (context) await context.close();
-    const exit = await stopServer(server.child);
-    fs.rmSync(tmp, { recursive: true, force: true });
-    assert.equal(exit.code, 0, `armop serve did not exit cleanly on SIGTERM (${JSON.stringify(exit)}):\n${server.output()}`);
-  }
+test('browser on the obstacle scene: obstacles drawn, auto plan around the post, a colliding move refused', { timeout: 120000 }, async (t) => {
+  const scene = path.join(root, 'scenes', 'powercube-2dof', 'scene-obstacles.yaml');
+  await withServedBrowser('armop-web-e2e-obst-', ['--scene', scene], async ({ urls, page }) => {
+    await t.test('the workspace draws the shelf, the post and the rock; avoid obstacles is on', async () => {
+      await page.goto(urls.operator);
+      await page.waitForSelector('#st-conn[data-level="ok"]', { timeout: 15000 });
+      await page.waitForSelector('canvas[data-obstacles="shelf,post,rock"]', { timeout: 15000 });
+      await page.click('#mode-p2p');
+      assert.ok(await page.isChecked('#plan-auto'), 'avoid obstacles is off on a scene with obstacles');
+    });
+
+    await t.test('an auto plan around the post: done, with the minimum clearance', async () => {
+      await page.fill('#from-x', '0.6');
+      await page.fill('#from-y', '0.5');
+      await page.fill('#to-x', '-0.2');
+      await page.fill('#to-y', '0.7');
+      await page.selectOption('#plan-planner', 'rrtconnect');
+      await page.click('#plan-btn');
+      await page.waitForSelector('#plan-summary:not([hidden])', { timeout: 60000 });
+      const figures = await page.textContent('#plan-figures');
+      assert.match(figures, /min clearance\s*[0-9.]+ mm/);
+      assert.match(figures, /rrtconnect/);
+      await shot(page, 'obstacles-1-auto-plan');
+    });
+
+    await t.test('without avoid obstacles the direct move is refused naming the post', async () => {
+      await page.uncheck('#plan-auto');
+      await page.click('#plan-btn');
+      await page.waitForFunction(() => /collides/.test(document.querySelector('#plan-error').textContent), null, { timeout: 60000 });
+      assert.match(await page.textContent('#plan-error'), /obstacle 'post'/);
+      await shot(page, 'obstacles-2-refused');
+    });
+  });
 });

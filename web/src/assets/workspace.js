@@ -203,6 +203,7 @@ export class Workspace {
   // obstacles[].polygons, as the drawing template draws them), each labelled by name.
   drawObstacles() {
     const c = this.ctx;
+    const drawn = [];
     for (const o of this.scene.obstacles || []) {
       let lx = -Infinity, ly = Infinity;
       for (const poly of o.polygons) {
@@ -224,8 +225,10 @@ export class Workspace {
         c.textAlign = 'center';
         c.fillText(o.name, lx, ly - 4);
         c.textAlign = 'start';
+        drawn.push(o.name);
       }
     }
+    this.canvas.dataset.obstacles = drawn.join(',');  // what was drawn, for tests and tools
   }
 
   arrowHead(points, color) {
