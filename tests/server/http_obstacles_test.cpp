@@ -3,8 +3,9 @@
 // with the slab the arm sweeps and the collision settings; an auto plan around the post runs as a
 // job with progress, its summary names the minimum clearance and where, and its trajectory CSV
 // downloads and is collision-free against the scene's own collision world; the direct move that
-// hits the post and a goal in collision end as failed plans with the planner's message; bad auto
-// options are a 400 before anything is queued; a viewer cannot plan.
+// hits the post and a goal in collision end as failed plans with the planner's message; an auto
+// plan is cancelled on request; bad auto options are a 400 before anything is queued; a viewer
+// cannot plan.
 //
 // Waiting loops have generous bounds that only keep a broken server from hanging the suite; no
 // assertion depends on how fast anything is.
@@ -166,6 +167,34 @@ TEST_F(HttpObstacles, GoalInCollisionFailsWithThePlannersMessage) {
   auto csv = client().Get("/api/plans/" + failed["id"].get<std::string>() + "/trajectory.csv", op_);
   ASSERT_TRUE(csv);
   EXPECT_EQ(csv->status, 409);
+}
+
+TEST_F(HttpObstacles, AnAutoPlanWithNoPathIsCancelledOnRequest) {
+  // Below the shelf to above it: no path exists (README), so the planner uses its whole budget.
+  auto c = client();
+  const json req{{"from", {0.6, 0.2}}, {"to", {0.2, 0.55}}, {"elbow", "down"}, {"auto", true},
+                 {"time", 600}};
+  auto r = c.Post("/api/plans", op_, req.dump(), "application/json");
+  ASSERT_TRUE(r && r->status == 202) << (r ? r->body : "no answer");
+  const std::string id = body_of(r)["id"];
+  std::string status;
+  for (int i = 0; i < 600 && status != "running"; ++i) {
+    auto g = c.Get("/api/plans/" + id, op_);
+    ASSERT_TRUE(g && g->status == 200);
+    status = body_of(g).value("status", "");
+    if (status != "running") std::this_thread::sleep_for(50ms);
+  }
+  ASSERT_EQ(status, "running");
+  auto cancel = c.Post("/api/plans/" + id + "/cancel", op_, "", "application/json");
+  ASSERT_TRUE(cancel && cancel->status == 200) << (cancel ? cancel->body : "no answer");
+  for (int i = 0; i < 1200; ++i) {
+    auto g = c.Get("/api/plans/" + id, op_);
+    ASSERT_TRUE(g && g->status == 200);
+    status = body_of(g).value("status", "");
+    if (status != "queued" && status != "running") break;
+    std::this_thread::sleep_for(100ms);
+  }
+  EXPECT_EQ(status, "cancelled");
 }
 
 TEST_F(HttpObstacles, BadAutoOptionsAre400AndAViewerCannotPlan) {
