@@ -111,18 +111,23 @@ bool PowerCubeDriver::handle_error_frame(const CanFrame& f) {
   return true;
 }
 
+bool PowerCubeDriver::received(CanStatus s) {
+  if (s != CanStatus::Ok) {
+    set_fault(s == CanStatus::BusOff ? FaultKind::BusOff : FaultKind::Transport, 0,
+              "CAN receive on %s failed: %s %s", bus_.name().c_str(), to_string(s),
+              bus_.last_error().c_str());
+    return false;
+  }
+  ++stats_.frames_received;
+  return true;
+}
+
 bool PowerCubeDriver::drain() {
   CanFrame f;
   for (;;) {
     const CanStatus s = bus_.receive(f, 0.0);
     if (s == CanStatus::Timeout) return true;
-    if (s != CanStatus::Ok) {
-      set_fault(s == CanStatus::BusOff ? FaultKind::BusOff : FaultKind::Transport, 0,
-                "CAN receive on %s failed: %s %s", bus_.name().c_str(), to_string(s),
-                bus_.last_error().c_str());
-      return false;
-    }
-    ++stats_.frames_received;
+    if (!received(s)) return false;
     if (f.is_error()) {
       if (!handle_error_frame(f)) return false;
     } else {
@@ -157,13 +162,7 @@ bool PowerCubeDriver::collect(const char* what, bool tolerate_missing) {
       }
       return false;
     }
-    if (s != CanStatus::Ok) {
-      set_fault(s == CanStatus::BusOff ? FaultKind::BusOff : FaultKind::Transport, 0,
-                "CAN receive on %s failed: %s %s", bus_.name().c_str(), to_string(s),
-                bus_.last_error().c_str());
-      return false;
-    }
-    ++stats_.frames_received;
+    if (!received(s)) return false;
     if (f.is_error()) {
       if (!handle_error_frame(f)) return false;
       continue;

@@ -124,6 +124,8 @@ class PowerCubeDriver final : public control::RobotBackend {
   bool collect(const char* what, bool tolerate_missing = false);
   /// Takes what is queued without waiting (error frames, strays). False on bus-off.
   bool drain();
+  /// A receive status other than Timeout: counts the frame, or records a bus-off / transport fault.
+  bool received(CanStatus s);
   bool handle_error_frame(const CanFrame& f);
   void set_fault(FaultKind kind, int module, const char* fmt, ...);
   bool refresh_watchdog_if_due(double now);
