@@ -84,6 +84,50 @@ const char* outcome_of(control::LoopStatus s) {
 
 }  // namespace
 
+std::vector<hardware::FaultSpec> parse_faults(const hardware::BackendSpec& spec,
+                                              const std::vector<std::string>& faults) {
+  if (!faults.empty() && spec.kind != hardware::BackendSpec::Kind::Emulated) {
+    throw Error(ErrorKind::InvalidRequest, "fault",
+                "faults are injected into the in-process emulator (--backend emulated); for "
+                "socketcand give them to armop emulate");
+  }
+  std::vector<hardware::FaultSpec> parsed;
+  for (const std::string& f : faults) parsed.push_back(hardware::FaultSpec::parse(f));
+  return parsed;
+}
+
+BackendParts make_backend(const Scene& scene, const hardware::BackendSpec& spec,
+                          const BackendOptions& options) {
+  BackendParts b;
+  b.spec = spec;
+  if (!spec.hardware()) {
+    b.sim = std::make_unique<control::SimulatedRobot>(scene.robot, scene.plant);
+    if (options.virtual_time) {
+      b.sim_clock = std::make_unique<control::SimulatedClock>(*b.sim, options.dt);
+    } else {
+      b.sim_clock = std::make_unique<control::WallClock>(*b.sim, options.dt);
+    }
+    b.robot = b.sim.get();
+    b.truth = b.sim.get();
+    b.clock = b.sim_clock.get();
+    b.description = "simulated plant (in-process)";
+    return b;
+  }
+  hardware::HardwareBackendOptions o;
+  o.hardware = scene.hardware;
+  o.plant = scene.plant;
+  o.start_pose = options.start_pose;
+  o.emulator.faults = options.faults;
+  o.virtual_time = options.virtual_time;
+  b.hw = std::make_unique<hardware::HardwareBackend>(spec, scene.robot, options.dt, o);
+  b.hw->driver().start();  // discovery, configuration check, setup, homing; the modules end halted
+  b.robot = &b.hw->driver();
+  b.truth = b.hw->truth();
+  b.clock = &b.hw->clock();
+  b.description = b.hw->description();
+  return b;
+}
+
 RunResult run_on_backend(const Scene& scene, const Trajectory& planned, const RunRequest& req) {
   const hardware::BackendSpec spec = hardware::BackendSpec::parse(req.backend);
   if (req.virtual_time && (spec.kind == hardware::BackendSpec::Kind::SocketCan ||
@@ -91,13 +135,7 @@ RunResult run_on_backend(const Scene& scene, const Trajectory& planned, const Ru
     throw Error(ErrorKind::InvalidRequest, "virtual_time",
                 "simulated time needs an in-process plant (sim or emulated), not " + req.backend);
   }
-  if (!req.faults.empty() && spec.kind != hardware::BackendSpec::Kind::Emulated) {
-    throw Error(ErrorKind::InvalidRequest, "fault",
-                "faults are injected into the in-process emulator (--backend emulated); for "
-                "socketcand give them to armop emulate");
-  }
-  hardware::EmulatorOptions emu;
-  for (const std::string& f : req.faults) emu.faults.push_back(hardware::FaultSpec::parse(f));
+  std::vector<hardware::FaultSpec> faults = parse_faults(spec, req.faults);
   const Trajectory traj = trajectory_for_run(scene, planned, req);
   BuiltController main = make_controller(scene, traj, req);
 
@@ -107,45 +145,28 @@ RunResult run_on_backend(const Scene& scene, const Trajectory& planned, const Ru
   result.warnings = main.warnings;
   const Vec2 q_start = traj.samples.front().q;
 
-  std::unique_ptr<control::SimulatedRobot> sim;
-  std::unique_ptr<control::LoopClock> sim_clock;
-  std::unique_ptr<hardware::HardwareBackend> hw;
-  control::RobotBackend* robot = nullptr;
-  const control::GroundTruth* truth = nullptr;
-  control::LoopClock* clock = nullptr;
+  BackendOptions options;
+  options.dt = traj.dt;
+  options.start_pose = q_start;  // the emulated arm rests where the trajectory starts
+  options.virtual_time = req.virtual_time;
+  options.faults = std::move(faults);
+  BackendParts backend = make_backend(scene, spec, options);
   Vec2 q_now = q_start;
-  if (spec.kind == hardware::BackendSpec::Kind::Sim) {
-    sim = std::make_unique<control::SimulatedRobot>(scene.robot, scene.plant);
-    control::place_at_start(*sim, traj);
-    if (req.virtual_time) {
-      sim_clock = std::make_unique<control::SimulatedClock>(*sim, traj.dt);
-    } else {
-      sim_clock = std::make_unique<control::WallClock>(*sim, traj.dt);
-    }
-    robot = sim.get();
-    truth = sim.get();
-    clock = sim_clock.get();
-    result.backend = "simulated plant (in-process)";
+  if (backend.sim) {
+    control::place_at_start(*backend.sim, traj);
   } else {
-    hardware::HardwareBackendOptions o;
-    o.hardware = scene.hardware;
-    o.plant = scene.plant;
-    o.start_pose = q_start;  // the emulated arm rests where the trajectory starts
-    o.emulator = emu;
-    o.virtual_time = req.virtual_time;
-    hw = std::make_unique<hardware::HardwareBackend>(spec, scene.robot, traj.dt, o);
-    hardware::PowerCubeDriver& d = hw->driver();
-    d.start();  // discovery, configuration check, setup, homing; the modules end halted
+    hardware::PowerCubeDriver& d = backend.hw->driver();
     control::JointState js;
     if (d.read_state(js) != control::RobotStatus::Ok) {
       throw Error(ErrorKind::Io, "backend", std::string("reading the arm failed: ") + d.fault_reason());
     }
     q_now = js.q;
-    robot = &d;
-    truth = hw->truth();
-    clock = &hw->clock();
-    result.backend = hw->description();
   }
+  result.backend = backend.description;
+  control::RobotBackend* robot = backend.robot;
+  const control::GroundTruth* truth = backend.truth;
+  control::LoopClock* clock = backend.clock;
+  hardware::HardwareBackend* hw = backend.hw.get();
 
   control::RunProgram program;
   constexpr double kAtStart = 2e-3;  // [rad], as the operator server decides

@@ -40,7 +40,7 @@ struct OperatorFixture : ::testing::Test {
   fs::path dir = test::scratch_dir(
       "operator_" + std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()));
   Operator op{OperatorOptions{test::source_path("scenes/powercube-2dof/scene.yaml"),
-                              (dir / "data").string(), "simulated"}};
+                              (dir / "data").string(), "simulated", {}}};
 
   std::string done_plan(const json& request) {
     const std::string id = op.submit_plan(request);

@@ -41,6 +41,7 @@
 #include "armop/planner/path_geometry.hpp"
 #include "armop/planner/svg.hpp"
 #include "armop/server/drawing_template.hpp"
+#include "armop/server/hardware_run.hpp"
 #include "armop/server/mcap_writer.hpp"
 #include "armop/server/planning.hpp"
 #include "armop/server/run_store.hpp"
@@ -348,19 +349,6 @@ struct ModuleCommand {
   std::atomic<bool> done{false};
 };
 
-// The robot the loop drives: the simulated plant in-process, or a PowerCube arm on a CAN backend
-// (the in-process emulator, SocketCAN, socketcand).
-struct BackendParts {
-  hardware::BackendSpec spec;
-  std::unique_ptr<control::SimulatedRobot> sim;
-  std::unique_ptr<control::WallClock> sim_clock;
-  std::unique_ptr<hardware::HardwareBackend> hw;
-  control::RobotBackend* robot = nullptr;
-  const control::GroundTruth* truth = nullptr;
-  control::LoopClock* clock = nullptr;
-  std::string description;
-};
-
 struct PlanJob {
   std::string id;
   json request;
@@ -516,36 +504,14 @@ Vec2 start_pose(const Scene& s) {
   return rest ? *rest : Vec2(0.5 * (s.robot.q_min + s.robot.q_max));
 }
 
-BackendParts make_backend(const Scene& scene, const OperatorOptions& opts) {
-  BackendParts b;
-  b.spec = hardware::BackendSpec::parse(opts.backend == "simulated" ? "sim" : opts.backend);
-  if (!opts.faults.empty() && b.spec.kind != hardware::BackendSpec::Kind::Emulated) {
-    throw Error(ErrorKind::InvalidRequest, "fault",
-                "faults are injected into the in-process emulator (--backend emulated); for "
-                "socketcand give them to armop emulate");
-  }
-  if (!b.spec.hardware()) {
-    b.sim = std::make_unique<control::SimulatedRobot>(scene.robot, scene.plant);
-    b.sim_clock = std::make_unique<control::WallClock>(*b.sim, scene.control.dt);
-    b.robot = b.sim.get();
-    b.truth = b.sim.get();
-    b.clock = b.sim_clock.get();
-    b.description = "simulated plant (in-process)";
-    return b;
-  }
-  hardware::HardwareBackendOptions o;
-  o.hardware = scene.hardware;
-  o.plant = scene.plant;
+BackendParts make_operator_backend(const Scene& scene, const OperatorOptions& opts) {
+  const hardware::BackendSpec spec =
+      hardware::BackendSpec::parse(opts.backend == "simulated" ? "sim" : opts.backend);
+  BackendOptions o;
+  o.faults = parse_faults(spec, opts.faults);
+  o.dt = scene.control.dt;
   o.start_pose = start_pose(scene);  // the emulated arm rests in its rest pose
-  for (const std::string& f : opts.faults) o.emulator.faults.push_back(hardware::FaultSpec::parse(f));
-  b.hw = std::make_unique<hardware::HardwareBackend>(b.spec, scene.robot, scene.control.dt, o);
-  // Discovery, configuration check, setup, homing: the modules end halted (brakes on).
-  b.hw->driver().start();
-  b.robot = &b.hw->driver();
-  b.truth = b.hw->truth();
-  b.clock = &b.hw->clock();
-  b.description = b.hw->description();
-  return b;
+  return make_backend(scene, spec, o);
 }
 
 }  // namespace
@@ -554,7 +520,7 @@ Operator::Impl::Impl(const OperatorOptions& opts)
     : options(opts),
       scene(load_scene(opts.scene_path)),
       store(opts.data_dir),
-      backend(make_backend(scene, opts)),
+      backend(make_operator_backend(scene, opts)),
       robot(*backend.robot),
       clock(*backend.clock),
       runner(scene.robot, robot, backend.truth, clock, sink),

@@ -6,16 +6,50 @@
 // stop request, a fault, lost feedback, a deadline-miss streak, a joint limit ahead or the end of
 // the trajectory; a watchdog thread halts the modules if the loop stops ticking.
 #include <functional>
+#include <memory>
 #include <stop_token>
 #include <string>
 #include <vector>
 
 #include "armop/control/run_log.hpp"
+#include "armop/control/loop.hpp"
+#include "armop/control/simulated_robot.hpp"
+#include "armop/hardware/backend.hpp"
 #include "armop/hardware/powercube_driver.hpp"
 #include "armop/server/scene.hpp"
 #include "armop/server/simulation.hpp"
 
 namespace armop {
+
+/// The robot a loop drives, as `--backend` names it: the simulated plant in-process, or a
+/// PowerCube arm on a CAN backend (the in-process emulator, SocketCAN, socketcand) whose modules
+/// have been discovered, checked, set up and homed and rest halted (brakes on).
+struct BackendParts {
+  hardware::BackendSpec spec;
+  std::unique_ptr<control::SimulatedRobot> sim;
+  std::unique_ptr<control::LoopClock> sim_clock;
+  std::unique_ptr<hardware::HardwareBackend> hw;
+  control::RobotBackend* robot = nullptr;
+  const control::GroundTruth* truth = nullptr;
+  control::LoopClock* clock = nullptr;
+  std::string description;
+};
+
+struct BackendOptions {
+  double dt = 0.02;               ///< the loop's period [s]
+  Vec2 start_pose = Vec2::Zero();  ///< where an emulated arm rests at start [rad]
+  bool virtual_time = false;       ///< sim and emulated: simulated time instead of the wall clock
+  std::vector<hardware::FaultSpec> faults;  ///< emulated only: faults to inject
+};
+
+/// `--fault` texts for the backend `spec`: InvalidRequest "fault" (armop::Error) for faults on a
+/// backend other than emulated, or what FaultSpec::parse throws for a malformed one.
+std::vector<hardware::FaultSpec> parse_faults(const hardware::BackendSpec& spec,
+                                              const std::vector<std::string>& faults);
+
+/// Builds the backend of `spec`; throws what the driver's start throws.
+BackendParts make_backend(const Scene& scene, const hardware::BackendSpec& spec,
+                          const BackendOptions& options);
 
 struct RunRequest : ControllerChoice {
   std::string backend = "sim";  ///< sim | emulated | socketcan:IF | socketcand:HOST:PORT[:IF]
