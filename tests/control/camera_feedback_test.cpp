@@ -1,0 +1,267 @@
+// Camera feedback in the loop (issue 12) with a fake camera that measures the true angles
+// exactly: the frame clock and stamps, the exposure history, the lost-frame policies, and the
+// fusion filter's numerics against closed forms.
+#include "armop/control/camera_feedback.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstring>
+#include <random>
+#include <vector>
+
+#include "armop/control/mpc.hpp"
+#include "armop/model/kinematics.hpp"
+#include "scenario_trajectory.hpp"
+
+namespace armop::control {
+namespace {
+
+constexpr double kDeg = M_PI / 180.0;
+
+// Sees the middle of the blur (the mean of the link angles at exposure start and end) plus seeded
+// Gaussian noise; velocity by eq. 34 differences; loses every frame from `lose_from` on.
+class FakeCamera final : public JointCamera {
+ public:
+  explicit FakeCamera(double noise = 0.0, int lose_from = -1) : noise_(noise), lose_from_(lose_from) {}
+  CameraShot shoot(const Vec2& q_start, const Vec2& q_end, double t_mid, double exposure,
+                   const Vec2* predicted) override {
+    ++shots;
+    exposures.push_back(exposure);
+    stamps.push_back(t_mid);
+    if (predicted != nullptr) ++predicted_shots;
+    CameraShot s;
+    if (lose_from_ >= 0 && shots > lose_from_) {
+      s.reason = "marker 3 lost";
+      return s;
+    }
+    s.ok = true;
+    s.q = 0.5 * (q_start + q_end) + Vec2(gauss_(rng_), gauss_(rng_)) * noise_;
+    s.qd = have_ ? Vec2((s.q - q_prev_) / (t_mid - t_prev_)) : Vec2::Zero();
+    q_prev_ = s.q;
+    t_prev_ = t_mid;
+    have_ = true;
+    return s;
+  }
+  void reset() override { have_ = false; }
+
+  int shots = 0, predicted_shots = 0;
+  std::vector<double> exposures, stamps;
+
+ private:
+  double noise_;
+  int lose_from_;
+  std::mt19937_64 rng_{7};
+  std::normal_distribution<double> gauss_{0.0, 1.0};
+  bool have_ = false;
+  Vec2 q_prev_ = Vec2::Zero();
+  double t_prev_ = 0.0;
+};
+
+// Keeps the worst TRUE tool error (link angles, joint offsets included) and the stamps.
+class TruthSink final : public SampleSink {
+ public:
+  TruthSink(const RobotParams& p, const SimulatedRobot& robot) : p_(p), robot_(robot) {}
+  bool on_sample(const RunLogRow& row) override {
+    const Vec2 q_link = robot_.true_state().head<2>();
+    max_true_error = std::max(max_true_error,
+                              (end_effector(p_, q_link) - end_effector(p_, row.q_des)).norm());
+    ++rows;
+    return true;
+  }
+  double max_true_error = 0.0;
+  int rows = 0;
+
+ private:
+  const RobotParams& p_;
+  const SimulatedRobot& robot_;
+};
+
+struct RunOutcome {
+  LoopStatus status;
+  std::string reason;
+  double max_true_error;
+  CameraFeedbackStats stats;
+};
+
+// The arm starts where its feedback sees the trajectory's start: the true angles at q_des(0).
+RunOutcome run_scenario2(const PlantConfig& plant, CameraFeedbackConfig cfg, FakeCamera& cam,
+                         double dt = 0.02) {
+  const RobotParams p;
+  const Trajectory traj = test::scenario2_trajectory(p, dt);
+  SimulatedRobot robot(p, plant);
+  robot.reset(traj.state(0), traj.samples.front().t);
+  CameraFeedback feedback(robot, cam, cfg);
+  MpcConfig mc;
+  mc.dt = dt;
+  if (cfg.mode == FeedbackMode::Vision) mc.estimator = camera_estimator(mc.estimator);
+  MpcController mpc(p, traj, mc);
+  RunProgram program;
+  program.segments.push_back(RunSegment::lending(RunPhase::Trajectory, traj, mpc));
+  TruthSink sink(p, robot);
+  SimulatedClock clock(feedback, dt);
+  LoopRunner runner(p, feedback, &feedback, clock, sink);
+  const LoopStatus status = runner.run(program);
+  return {status, runner.stop_reason(), sink.max_true_error, feedback.stats()};
+}
+
+PlantConfig with_offsets(double deg) {
+  PlantConfig c;
+  c.joint_offsets = Vec2(deg, deg) * kDeg;
+  return c;
+}
+
+TEST(StateHistory, HermiteInterpolationIsExactForCubicMotion) {
+  // q(t) = a t^3 + b t^2 + c t + d per joint, sampled irregularly with its exact velocity.
+  auto q = [](double t) { return Vec2(0.3 * t * t * t - 0.2 * t * t + 0.1 * t + 0.5, -t * t * t + 2 * t); };
+  auto qd = [](double t) { return Vec2(0.9 * t * t - 0.4 * t + 0.1, -3 * t * t + 2); };
+  StateHistory h(8);
+  for (double t : {0.0, 0.013, 0.02, 0.051, 0.07}) h.push(JointState{t, q(t), qd(t)});
+  for (double t : {0.004, 0.017, 0.033, 0.06}) {
+    EXPECT_NEAR((h.position_at(t) - q(t)).norm(), 0.0, 1e-12) << t;
+  }
+  // Outside: clamped to the ends.
+  EXPECT_EQ(h.position_at(-1.0), q(0.0));
+  EXPECT_EQ(h.position_at(1.0), q(0.07));
+}
+
+TEST(StateHistory, RingKeepsTheNewestSamples) {
+  StateHistory h(3);
+  for (int i = 0; i < 5; ++i) h.push(JointState{0.1 * i, Vec2::Constant(i), Vec2::Zero()});
+  EXPECT_EQ(h.size(), 3u);
+  EXPECT_DOUBLE_EQ(h.oldest().t, 0.2);
+  EXPECT_DOUBLE_EQ(h.newest().t, 0.4);
+}
+
+// Without drift the filter is the Bayesian mean of a constant from Gaussian measurements:
+// b_n = (sum z_i / R) / (1/P0 + n/R), P_n = 1 / (1/P0 + n/R).
+TEST(OffsetEstimator, WithoutDriftItIsTheClosedFormBayesianMean) {
+  FusionConfig cfg;
+  cfg.offset_drift = 0.0;
+  cfg.gate = 1e9;
+  OffsetEstimator f(cfg);
+  std::mt19937_64 rng(3);
+  std::normal_distribution<double> noise(0.0, cfg.camera_noise);
+  const Vec2 b_true(0.2 * kDeg, -0.2 * kDeg);
+  const double R = cfg.camera_noise * cfg.camera_noise;
+  const double P0 = cfg.initial_offset * cfg.initial_offset;
+  Vec2 sum = Vec2::Zero();
+  const int n = 100;
+  for (int i = 1; i <= n; ++i) {
+    const Vec2 z = b_true + Vec2(noise(rng), noise(rng));
+    sum += z;
+    ASSERT_TRUE(f.update(z, 0.02 * i));
+    const double Pn = 1.0 / (1.0 / P0 + i / R);
+    EXPECT_NEAR((f.offset() - Pn * sum / R).norm(), 0.0, 1e-12);
+    EXPECT_NEAR(f.variance()[0], Pn, 1e-15);
+  }
+  // The constant offset is recovered within 4 sigma of the mean of n frames (0.018 deg).
+  EXPECT_LT((f.offset() - b_true).cwiseAbs().maxCoeff(), 4.0 * cfg.camera_noise / std::sqrt(n));
+}
+
+// With a random walk the gain settles where the scalar Riccati equation has its fixed point:
+// prior variance M = (q + sqrt(q^2 + 4 q R)) / 2, K = M / (M + R), q = drift^2 * h.
+TEST(OffsetEstimator, GainSettlesAtTheRiccatiFixedPoint) {
+  FusionConfig cfg;
+  cfg.offset_drift = 0.01;
+  OffsetEstimator f(cfg);
+  const double h = 0.02;
+  for (int i = 1; i <= 5000; ++i) f.update(Vec2::Zero(), h * i);
+  const double q = cfg.offset_drift * cfg.offset_drift * h;
+  const double R = cfg.camera_noise * cfg.camera_noise;
+  const double M = (q + std::sqrt(q * q + 4 * q * R)) / 2;
+  const double P_post = M * R / (M + R);
+  EXPECT_NEAR(f.variance()[1] / P_post, 1.0, 1e-9);
+}
+
+TEST(OffsetEstimator, AnOutlierIsGatedOut) {
+  FusionConfig cfg;
+  OffsetEstimator f(cfg);
+  for (int i = 1; i <= 50; ++i) ASSERT_TRUE(f.update(Vec2::Constant(0.003), 0.02 * i));
+  const Vec2 before = f.offset();
+  EXPECT_FALSE(f.update(Vec2(0.003, 0.1), 1.02));
+  EXPECT_EQ(f.offset(), before);
+}
+
+TEST(CameraFeedback, FramesAreStampedAtTheirExposureAndSeeItsBlur) {
+  FakeCamera cam;
+  CameraFeedbackConfig cfg;
+  const RunOutcome r = run_scenario2(PlantConfig{}, cfg, cam);
+  ASSERT_EQ(r.status, LoopStatus::Completed) << r.reason;
+  // One frame per 20 ms sample (the newest readable), on the camera's 1/166 s grid.
+  EXPECT_EQ(cam.shots, 501);
+  for (std::size_t i = 1; i < cam.stamps.size(); ++i) {
+    const double frames = (cam.stamps[i] - cam.stamps[0]) / cfg.timing.frame_period;
+    EXPECT_NEAR(frames, std::round(frames), 1e-6);
+  }
+  EXPECT_EQ(cam.exposures.front(), cfg.timing.exposure);
+  // Read between latency (after the middle of the exposure) and one frame period later.
+  const double min_age = cfg.timing.latency;
+  EXPECT_GE(r.stats.max_frame_age, min_age - 1e-9);
+  EXPECT_LE(r.stats.max_frame_age, min_age + cfg.timing.frame_period + 1e-9);
+  // Tracking: every frame after the first has a predicted pose.
+  EXPECT_EQ(cam.predicted_shots, cam.shots - 1);
+  // The blur's middle is within 0.02 deg of the angle at mid-exposure (2 ms at <= 2.6 rad/s
+  // moves by a fraction of that, curvature only), and eq. 35 sees the encoder quantisation.
+  EXPECT_LT(r.stats.max_abs_camera_error.maxCoeff(), 0.02 * kDeg);
+  EXPECT_LT(r.stats.max_abs_deviation.maxCoeff(), 0.03 * kDeg);
+  EXPECT_LT(r.max_true_error, 0.005);
+}
+
+TEST(CameraFeedback, FusedRecoversJointOffsetsThatEncodersCannotSee) {
+  const PlantConfig plant = with_offsets(0.2);
+  CameraFeedbackConfig cfg;
+  cfg.mode = FeedbackMode::Fused;
+  FakeCamera cam(0.0009);  // 0.05 deg camera noise
+  const RunOutcome fused = run_scenario2(plant, cfg, cam);
+  ASSERT_EQ(fused.status, LoopStatus::Completed) << fused.reason;
+  EXPECT_NEAR(fused.stats.offset[0], 0.2 * kDeg, 0.02 * kDeg);
+  EXPECT_NEAR(fused.stats.offset[1], 0.2 * kDeg, 0.02 * kDeg);
+  EXPECT_GT(fused.stats.offset_updates, 450);
+  // The tool where it really is: the encoders alone would leave the offsets' 3.4 mm.
+  EXPECT_LT(fused.max_true_error, 0.001);
+}
+
+TEST(CameraFeedback, StopPolicyFaultsNamingTheLostMarker) {
+  CameraFeedbackConfig cfg;
+  cfg.on_lost = LostFramePolicy::Stop;
+  FakeCamera cam(0.0, 100);
+  const RunOutcome r = run_scenario2(PlantConfig{}, cfg, cam);
+  EXPECT_EQ(r.status, LoopStatus::Faulted);
+  EXPECT_NE(r.reason.find("marker 3 lost"), std::string::npos) << r.reason;
+  EXPECT_EQ(r.stats.lost, 1u);
+}
+
+TEST(CameraFeedback, EncoderPolicyCompletesOnTheEncodersAndHoldRepeatsTheLastFrame) {
+  CameraFeedbackConfig cfg;
+  cfg.on_lost = LostFramePolicy::Encoders;
+  FakeCamera cam(0.0, 250);
+  const RunOutcome enc = run_scenario2(PlantConfig{}, cfg, cam);
+  ASSERT_EQ(enc.status, LoopStatus::Completed) << enc.reason;
+  EXPECT_EQ(enc.stats.lost, 251u);
+  EXPECT_EQ(enc.stats.encoder_samples, 251u);
+  EXPECT_STREQ(enc.stats.last_lost_reason, "marker 3 lost");
+  EXPECT_LT(enc.max_true_error, 0.005);
+
+  cfg.on_lost = LostFramePolicy::Hold;
+  FakeCamera cam2(0.0, 495);  // the last few samples blind: the controller holds its last frame
+  const RunOutcome hold = run_scenario2(PlantConfig{}, cfg, cam2);
+  EXPECT_EQ(hold.stats.held, hold.stats.lost);
+  EXPECT_GT(hold.stats.held, 0u);
+}
+
+TEST(CameraFeedback, RefusesEncoderModeAndImplausibleTiming) {
+  SimulatedRobot robot(RobotParams{}, PlantConfig{});
+  FakeCamera cam;
+  CameraFeedbackConfig cfg;
+  cfg.mode = FeedbackMode::Encoder;
+  EXPECT_THROW(CameraFeedback(robot, cam, cfg), std::invalid_argument);
+  cfg.mode = FeedbackMode::Vision;
+  cfg.timing.exposure = 0.01;  // longer than the frame period
+  EXPECT_THROW(CameraFeedback(robot, cam, cfg), std::invalid_argument);
+  EXPECT_EQ(parse_feedback_mode("fused"), FeedbackMode::Fused);
+  EXPECT_FALSE(parse_feedback_mode("sonar").has_value());
+}
+
+}  // namespace
+}  // namespace armop::control
