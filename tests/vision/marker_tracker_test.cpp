@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
 #include <opencv2/imgproc.hpp>
 #include <random>
 
@@ -105,9 +106,15 @@ Frame drawn_frame(const CameraSetup& s, const RobotParams& p, const Vec2& q, std
   cv::line(f.bgr, fixed(pix(j.shoulder, 0)), fixed(pix(j.elbow, 0)), cv::Scalar(140, 140, 140), 50, cv::LINE_AA, 4);
   cv::line(f.bgr, fixed(pix(j.elbow, 0)), fixed(pix(j.tool, 0)), cv::Scalar(120, 120, 120), 40, cv::LINE_AA, 4);
   const auto px = true_pixels(s, p, q);
-  const double r = 0.02 * s.model.intrinsics.fx / 1.94;
+  const auto centres = marker_positions(p, s.markers, q);
   for (int i = 0; i < 3; ++i) {
     if (i == hide_marker) continue;
+    // The disc's radius in the image there (perspective and distortion): the mean over its rim.
+    double r = 0;
+    for (int k = 0; k < 8; ++k) {
+      const Eigen::Vector3d rim = centres[i] + 0.02 * Eigen::Vector3d(std::cos(k * 0.785), std::sin(k * 0.785), 0);
+      r += (s.model.project(rim) - px[i]).norm() / 8;
+    }
     cv::circle(f.bgr, fixed(px[i]), cvRound(r * 16), cv::Scalar(20, 120, 240), cv::FILLED, cv::LINE_AA, 4);
   }
   cv::Mat noise(f.bgr.size(), CV_16SC3);
@@ -211,6 +218,134 @@ TEST(MarkerTracker, MeasuringAllocatesNothingAfterTheFirstFrame) {
   EXPECT_EQ(counter.allocations(), 0u);
   EXPECT_TRUE(full_ok);
   EXPECT_TRUE(track_ok);
+}
+
+
+// --- On the synthetic camera's renderings: distortion, noise, exposure variation, motion blur ---
+
+// The arm at q moving at qd, exposed for `exposure` around t.
+Frame rendered(SyntheticCamera& cam, const Vec2& q, const Vec2& qd, double t, double exposure) {
+  Frame f;
+  cam.render(q - 0.5 * exposure * qd, q + 0.5 * exposure * qd, t, f);
+  return f;
+}
+
+TEST(MarkerTrackerSynthetic, SeededRandomPosesOverTheWorkspaceWithNoiseAndBlurAreAccurate) {
+  const RobotParams p;
+  const CameraSetup s;
+  SyntheticCamera cam(s, p, 42);
+  MarkerTracker tracker(s, p);
+  std::mt19937 rng(42);
+  std::uniform_real_distribution<double> rate(-1.0, 1.0), hint(-1.0, 1.0);
+  double worst_a = 0, worst_b = 0, sum_a = 0, sum_b = 0, area_min = 9, area_max = 0;
+  const int n = 150;
+  for (int i = 0; i < n; ++i) {
+    const Vec2 q = random_q(rng, p);
+    const Vec2 qd(rate(rng) * p.qd_max[0], rate(rng) * p.qd_max[1]);
+    // Full search each frame (reset), with an encoder-like prediction (within 1 deg) that only
+    // decides between identities that fit equally.
+    tracker.reset();
+    const Vec2 predicted = q + Vec2(hint(rng), hint(rng)) * kDeg;
+    const VisionMeasurement& m = tracker.measure(rendered(cam, q, qd, 0.01 * i, 0.002), &predicted);
+    ASSERT_TRUE(m.ok()) << m.reason << " at " << q.transpose() / kDeg << " deg, qd "
+                        << qd.transpose() << " rad/s";
+    const double da = std::abs(m.q[0] - q[0]) / kDeg, db = std::abs(m.q[1] - q[1]) / kDeg;
+    EXPECT_LE(da, 0.1) << q.transpose() / kDeg;
+    EXPECT_LE(db, 0.2) << q.transpose() / kDeg;
+    ASSERT_FALSE(m.tracked);
+    for (int k = 0; k < 3; ++k) {
+      area_min = std::min(area_min, m.visible_area[k]);
+      area_max = std::max(area_max, m.visible_area[k]);
+    }
+    worst_a = std::max(worst_a, da);
+    worst_b = std::max(worst_b, db);
+    sum_a += da * da;
+    sum_b += db * db;
+  }
+  std::printf("synthetic accuracy over %d poses: |dalpha| max %.4f rms %.4f deg, |dbeta| max %.4f "
+              "rms %.4f deg\n",
+              n, worst_a, std::sqrt(sum_a / n), worst_b, std::sqrt(sum_b / n));
+  std::printf("visible area over projected disc: %.4f .. %.4f\n", area_min, area_max);
+}
+
+TEST(MarkerTrackerSynthetic, AnOccludedMarkerIsLostNotAWrongAngle) {
+  const RobotParams p;
+  const CameraSetup s;
+  SyntheticCamera cam(s, p, 7);
+  const Vec2 q(25 * kDeg, -70 * kDeg), qd(0.5, -0.5);
+  for (int hide = 0; hide < 3; ++hide) {
+    MarkerTracker tracker(s, p);
+    cam.set_occlusion(std::nullopt);
+    ASSERT_TRUE(tracker.measure(rendered(cam, q, qd, 0.0, 0.002), &q).ok());
+    Occlusion o;
+    o.marker = hide;
+    cam.set_occlusion(o);
+    const Vec2 q2 = q + qd * 0.006;
+    const VisionMeasurement& tracked = tracker.measure(rendered(cam, q2, qd, 0.006, 0.002), &q2);
+    EXPECT_EQ(tracked.status, MeasureStatus::MarkerLost) << "marker " << hide + 1;
+    tracker.reset();
+    const VisionMeasurement& full = tracker.measure(rendered(cam, q2, qd, 0.012, 0.002), nullptr);
+    EXPECT_EQ(full.status, MeasureStatus::MarkerLost) << "marker " << hide + 1;
+    EXPECT_STRNE(full.reason, "");
+  }
+}
+
+TEST(MarkerTrackerSynthetic, TrackingAFastMotionEqualsFullSearchFrameByFrame) {
+  const RobotParams p;
+  const CameraSetup s;
+  SyntheticCamera cam(s, p, 9);
+  MarkerTracker tracking(s, p), full(s, p);
+  const Vec2 qd(1.5, -2.0);  // rad/s, near the joints' limits
+  int tracked = 0;
+  for (int k = 0; k < 30; ++k) {
+    const double t = k / 166.0;
+    const Vec2 q = Vec2(-30 * kDeg, 40 * kDeg) + qd * t;
+    const Frame f = rendered(cam, q, qd, t, 0.002);
+    const VisionMeasurement a = tracking.measure(f, nullptr);  // follows its own last frames
+    full.reset();
+    const VisionMeasurement& b = full.measure(f, nullptr);
+    ASSERT_TRUE(a.ok()) << a.reason << " frame " << k;
+    ASSERT_TRUE(b.ok()) << b.reason << " frame " << k;
+    tracked += a.tracked;
+    for (int i = 0; i < 3; ++i) EXPECT_LT((a.pixels[i] - b.pixels[i]).norm(), 1e-9) << k;
+    EXPECT_LT((a.q - b.q).norm(), 1e-12);
+  }
+  EXPECT_EQ(tracked, 29);  // all but the first frame
+}
+
+// A marker partly covered (a cable, a hand) while tracking: either refused or still accurate,
+// never a wrong angle. The dark rectangle covers a growing part of marker 3 from its right.
+TEST(MarkerTrackerSynthetic, APartlyCoveredMarkerIsRefusedOrStillAccurate) {
+  const RobotParams p;
+  const CameraSetup s;
+  SyntheticCamera cam(s, p, 8);
+  const Vec2 q(-35 * kDeg, 60 * kDeg), qd(0.3, 0.2);
+  const Vec2 centre = true_pixels(s, p, q)[2];
+  MarkerTracker probe(s, p);
+  const double r = probe.marker_radius_px();
+  int refused = 0;
+  for (int k = 1; k <= 9; ++k) {
+    const double covered = 0.1 * k;  // part of the diameter covered
+    Occlusion o;
+    o.rect = Eigen::AlignedBox2d(Vec2(centre.x() + r - 2 * r * covered, centre.y() - 2 * r),
+                                 Vec2(centre.x() + 3 * r, centre.y() + 2 * r));
+    MarkerTracker tracker(s, p);
+    cam.set_occlusion(std::nullopt);
+    ASSERT_TRUE(tracker.measure(rendered(cam, q, qd, 0.0, 0.002), &q).ok());  // seen whole
+    cam.set_occlusion(o);
+    const VisionMeasurement& m = tracker.measure(rendered(cam, q, qd, 0.006, 0.002), &q);
+    const double da = std::abs(m.q[0] - q[0]) / kDeg, db = std::abs(m.q[1] - q[1]) / kDeg;
+    std::printf("marker 3 covered %.0f %%: %s%s%s, dalpha %.3f dbeta %.3f deg, area %.3f\n",
+                100 * covered, to_string(m.status), m.ok() ? "" : ": ", m.reason, da, db,
+                m.visible_area[2]);
+    if (!m.ok()) {
+      ++refused;
+      continue;
+    }
+    EXPECT_LE(da, 0.1) << covered;
+    EXPECT_LE(db, 0.2) << covered;
+  }
+  EXPECT_GE(refused, 9);  // from 10 % of the diameter covered on
 }
 
 }  // namespace

@@ -201,21 +201,33 @@ bool MarkerDetector::passes_checks(const Component& c, Blob& out) const {
 
 void MarkerDetector::subpixel_centroid(const cv::Mat& bgr, const cv::Rect& box, Blob& blob) const {
   const cv::Rect r = (box + cv::Size(4, 4) - cv::Point(2, 2)) & cv::Rect(0, 0, bgr.cols, bgr.rows);
-  double sw = 0, sx = 0, sy = 0;
   const int floor = cfg_.chroma_floor;
+  // The marker's own full chroma: the mean over its inner half (fully covered pixels, even with
+  // the motion blur of a fast arm), so the mass below reads as an area whatever the lighting.
+  const double inner2 = 0.25 * radius_px_ * radius_px_;
+  double sw = 0, sx = 0, sy = 0, inner_sum = 0;
+  int inner_n = 0;
   for (int y = r.y; y < r.y + r.height; ++y) {
     const std::uint8_t* p = bgr.ptr<std::uint8_t>(y) + 3 * r.x;
+    const double dy2 = (y - blob.centroid.y()) * (y - blob.centroid.y());
     int row_w = 0, row_xw = 0;
     for (int x = 0; x < r.width; ++x, p += 3) {
       const int w = std::max(0, int(p[2]) - int(p[0]) - floor);
       row_w += w;
       row_xw += w * x;
+      const double dx = r.x + x - blob.centroid.x();
+      if (dx * dx + dy2 <= inner2) {
+        inner_sum += w;
+        ++inner_n;
+      }
     }
     sw += row_w;
     sx += row_xw;
     sy += double(row_w) * y;
   }
   if (sw > 0) blob.centroid = Vec2(r.x + sx / sw, sy / sw);
+  const double full = inner_n > 0 ? inner_sum / inner_n : 0.0;
+  blob.chroma_area = full > 0 ? sw / full : 0.0;
 }
 
 WindowResult MarkerDetector::measure_window(const cv::Mat& bgr, const cv::Rect& window, Blob& out,

@@ -47,6 +47,23 @@ double expected_radius_px(const CameraSetup& setup, const RobotParams& model) {
 
 double wrap(double a) { return std::remainder(a, 2.0 * RobotParams::kPi); }
 
+// Image area of a marker disc centred at `centre` [px^2]: the projected rim as a polygon.
+double projected_disc_area(const CameraSetup& setup, const Eigen::Vector3d& centre) {
+  constexpr int kRim = 24;
+  const double r = 0.5 * setup.markers.diameter;
+  Vec2 first = Vec2::Zero(), prev = Vec2::Zero();
+  double twice = 0;
+  for (int k = 0; k <= kRim; ++k) {
+    const double a = 2.0 * RobotParams::kPi * k / kRim;
+    const Vec2 p = k == kRim ? first
+                             : setup.model.project(centre + r * Eigen::Vector3d(std::cos(a), std::sin(a), 0));
+    if (k == 0) first = p;
+    if (k > 0) twice += prev.x() * p.y() - p.x() * prev.y();
+    prev = p;
+  }
+  return 0.5 * std::abs(twice);
+}
+
 }  // namespace
 
 const char* to_string(MeasureStatus status) {
@@ -142,7 +159,10 @@ MarkerTracker::MarkerTracker(const CameraSetup& setup, const RobotParams& model,
   converted_.create(height, width, CV_8UC3);
 }
 
-void MarkerTracker::reset() { history_ = 0; }
+void MarkerTracker::reset() {
+  history_ = 0;
+  search_next_ = true;
+}
 
 const cv::Mat& MarkerTracker::as_bgr(const cv::Mat& image) {
   if (image.type() == CV_8UC3) return image;
@@ -174,6 +194,26 @@ bool MarkerTracker::predict_pixels(double t, const Vec2* predicted_q,
   return true;
 }
 
+bool MarkerTracker::areas_fit(const std::array<const Blob*, 3>& blobs, VisionMeasurement& m) const {
+  static constexpr const char* kCovered[3] = {
+      "marker 1 (shoulder) shows the wrong area (partly covered, or orange next to it)",
+      "marker 2 (elbow) shows the wrong area (partly covered, or orange next to it)",
+      "marker 3 (tool) shows the wrong area (partly covered, or orange next to it)"};
+  const auto centres = marker_positions(model_, setup_.markers, m.q);
+  for (int i = 0; i < 3; ++i) {
+    const double a = blobs[i]->chroma_area / projected_disc_area(setup_, centres[i]);
+    m.visible_area[i] = a;
+    const PoseChecks& c = cfg_.checks;
+    const bool changed = usual_area_[i] > 0 && std::abs(a / usual_area_[i] - 1.0) > c.area_change;
+    if (a < c.area_min || a > c.area_max || changed) {
+      m.status = MeasureStatus::MarkerLost;
+      m.reason = kCovered[i];
+      return false;
+    }
+  }
+  return true;
+}
+
 bool MarkerTracker::track(const cv::Mat& bgr, const std::array<Vec2, 3>& predicted) {
   const int half = static_cast<int>(std::ceil(detector_.marker_radius_px() + cfg_.window_margin_px));
   for (int i = 0; i < 3; ++i) {
@@ -183,9 +223,12 @@ bool MarkerTracker::track(const cv::Mat& bgr, const std::array<Vec2, 3>& predict
     if (r != WindowResult::Found) return false;
     m_.pixels[i] = b.centroid;
     m_.found[i] = true;
+    tracked_blobs_[i] = b;
   }
   const Clock::time_point t0 = Clock::now();
-  pose_from_pixels(m_.pixels, setup_, model_, cfg_.checks, m_);
+  if (pose_from_pixels(m_.pixels, setup_, model_, cfg_.checks, m_) == MeasureStatus::Ok) {
+    areas_fit({&tracked_blobs_[0], &tracked_blobs_[1], &tracked_blobs_[2]}, m_);
+  }
   m_.times.pose += std::chrono::duration<double>(Clock::now() - t0).count();
   return m_.ok();
 }
@@ -199,6 +242,7 @@ void MarkerTracker::identify_by_geometry(const std::array<Vec2, 3>* predicted) {
   const double link2_markers = (Vec2(model_.l2, 0) + layout.offsets[2] - layout.offsets[1]).norm();
   const Vec2 shoulder(0.0, model_.l0);
   bool any1 = false, any2 = false;
+  const char* covered = nullptr;  // a triple that fits but shows a marker partly covered
   int solutions = 0;
   VisionMeasurement best, second;
   double best_d = 0, second_d = 0;
@@ -219,6 +263,10 @@ void MarkerTracker::identify_by_geometry(const std::array<Vec2, 3>* predicted) {
         const std::array<Vec2, 3> px = {candidates_[i].centroid, candidates_[j].centroid,
                                         candidates_[k].centroid};
         if (pose_from_pixels(px, setup_, model_, c, trial) != MeasureStatus::Ok) continue;
+        if (!areas_fit({&candidates_[i], &candidates_[j], &candidates_[k]}, trial)) {
+          covered = trial.reason;
+          continue;
+        }
         trial.pixels = px;
         // How far this identity is from the prediction (0 without one).
         double d = 0;
@@ -241,7 +289,8 @@ void MarkerTracker::identify_by_geometry(const std::array<Vec2, 3>* predicted) {
   (void)second;
   if (solutions == 0) {
     m_.status = MeasureStatus::MarkerLost;
-    m_.reason = !any1 ? "marker 1 (shoulder) lost"
+    m_.reason = covered ? covered
+                : !any1 ? "marker 1 (shoulder) lost"
                 : !any2 ? "marker 2 (elbow) lost"
                         : "marker 3 (tool) lost";
     return;
@@ -261,6 +310,14 @@ void MarkerTracker::identify_by_geometry(const std::array<Vec2, 3>* predicted) {
   m_.found = {true, true, true};
   m_.plane_points = best.plane_points;
   m_.residual = best.residual;
+  m_.visible_area = best.visible_area;
+}
+
+void MarkerTracker::learn_areas(const VisionMeasurement& m) {
+  for (int i = 0; i < 3; ++i) {
+    usual_area_[i] = usual_area_[i] > 0 ? usual_area_[i] + 0.1 * (m.visible_area[i] - usual_area_[i])
+                                        : m.visible_area[i];
+  }
 }
 
 void MarkerTracker::full_search(const cv::Mat& bgr, const std::array<Vec2, 3>* predicted) {
@@ -302,12 +359,14 @@ const VisionMeasurement& MarkerTracker::measure(const Frame& frame, const Vec2* 
 
   std::array<Vec2, 3> predicted;
   const bool have_prediction = predict_pixels(frame.t, predicted_q, predicted);
-  if (have_prediction && track(bgr, predicted)) {
+  if (have_prediction && !search_next_ && track(bgr, predicted)) {
     m_.tracked = true;
   } else {
     full_search(bgr, have_prediction ? &predicted : nullptr);
   }
+  search_next_ = false;
   if (m_.ok()) {
+    learn_areas(m_);
     if (history_ > 0 && frame.t > last_t_) {
       prev_pixels_ = last_pixels_;
       prev_t_ = last_t_;

@@ -58,6 +58,10 @@ struct DetectorConfig {
 struct Blob {
   Vec2 centroid = Vec2::Zero();  ///< chroma-weighted, sub-pixel
   double area = 0;               ///< pixels after opening
+  /// The chroma mass over the marker's full chroma [px^2]: the area the marker shows, whatever
+  /// the background at its edge and the lighting, and kept by motion blur; a partly covered
+  /// marker shows less than its projected disc.
+  double chroma_area = 0;
   double aspect = 0;
   double fill = 0;
   cv::Rect box;                  ///< bounding box of the blob's pixels

@@ -40,6 +40,8 @@ struct VisionMeasurement {
   std::array<bool, 3> found{};         ///< which markers were found
   std::array<Vec2, 3> plane_points{};  ///< joint centres in the world plane [m]
   double residual = 0;                 ///< RMS of the marker fit [m]
+  /// Each marker's visible area over its projected disc's (Blob::chroma_area; 1: whole).
+  std::array<double, 3> visible_area{};
   bool tracked = false;                ///< windows around predictions (false: full-frame search)
   StageTimes times;
   const char* reason = "";             ///< words when not Ok ("marker 3 (tool) lost", ...)
@@ -52,6 +54,13 @@ struct PoseChecks {
   double shoulder_tolerance = 0.015;  ///< joint centre 1 from the model's shoulder (0, l0) [m]
   double residual_tolerance = 0.006;  ///< RMS of the fit over the three markers [m]
   int gauss_newton_steps = 6;         ///< upper bound (non-zero offsets only)
+  /// Each marker's visible area over its projected disc's: a marker partly covered moves its
+  /// centroid (10 % of its diameter covered: ~0.2 deg of beta) before any distance shows it.
+  /// Absolute range (printing, lens blur and thresholding make a whole marker read 0.9 .. 1.15):
+  double area_min = 0.85, area_max = 1.25;
+  /// and, once the tracker has seen a marker whole, the change against its own running mean
+  /// (the synthetic camera's whole markers vary by +-1.5 %; 10 % of the diameter covered: -9 %).
+  double area_change = 0.05;
 };
 
 struct TrackerConfig {
@@ -78,7 +87,8 @@ class MarkerTracker {
   /// after the first frame of a given size. Never returns a wrong angle: lost/ambiguous markers
   /// -> status != Ok. The result lives until the next call.
   const VisionMeasurement& measure(const Frame& frame, const Vec2* predicted_q);
-  /// The next frame does a full search.
+  /// The next frame does a full search (the prediction, if any, then only decides between
+  /// identities that fit the geometry equally) and the tracker forgets its last frames.
   void reset();
 
   const MarkerDetector& detector() const { return detector_; }
@@ -88,6 +98,8 @@ class MarkerTracker {
  private:
   bool predict_pixels(double t, const Vec2* predicted_q, std::array<Vec2, 3>& out) const;
   bool track(const cv::Mat& bgr, const std::array<Vec2, 3>& predicted);
+  bool areas_fit(const std::array<const Blob*, 3>& blobs, VisionMeasurement& m) const;
+  void learn_areas(const VisionMeasurement& m);
   void full_search(const cv::Mat& bgr, const std::array<Vec2, 3>* predicted);
   void identify_by_geometry(const std::array<Vec2, 3>* predicted);
   const cv::Mat& as_bgr(const cv::Mat& image);
@@ -98,13 +110,18 @@ class MarkerTracker {
   MarkerDetector detector_;
   VisionMeasurement m_;
   std::vector<Blob> candidates_;
+  std::array<Blob, 3> tracked_blobs_;
   std::vector<Vec2> candidate_plane_;
   std::vector<bool> candidate_on_plane_;
   cv::Mat converted_;
   // The last two good measurements' pixels, for tracking without a model prediction.
   int history_ = 0;
+  bool search_next_ = true;  // the first frame and the one after reset() search the whole image
   double last_t_ = 0, prev_t_ = 0;
   std::array<Vec2, 3> last_pixels_{}, prev_pixels_{};
+  // Each marker's visible area as seen whole (running mean over good frames; 0: not yet). Kept
+  // by reset(): the markers do not change size.
+  std::array<double, 3> usual_area_{};
 };
 
 /// Draws the found markers (green: measured, red: the measurement refused), the measured skeleton
