@@ -11,6 +11,7 @@ packages=(
   libspdlog-dev libcli11-dev libsqlite3-dev libtinyxml2-dev
   libboost-serialization-dev libboost-filesystem-dev libboost-system-dev
   libgtest-dev libgmock-dev libbenchmark-dev
+  libaravis-dev libusb-1.0-0-dev aravis-tools
   chromium
 )
 # Node: a fresh Debian 12 has none (Debian's nodejs 18 + npm); a machine with its own Node (and

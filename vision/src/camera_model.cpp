@@ -3,7 +3,9 @@
 #include <Eigen/LU>
 #include <cmath>
 #include <ctime>
+#include <cstdio>
 #include <filesystem>
+#include <fstream>
 #include <limits>
 #include <opencv2/core.hpp>
 
@@ -203,15 +205,8 @@ CameraModel read_camera_file(const std::string& path) {
   return m;
 }
 
-void write_camera_file(const std::string& path, const CameraModel& model,
-                       const CalibrationReport& report) {
-  cv::FileStorage fs;
-  try {
-    fs.open(path, cv::FileStorage::WRITE);
-  } catch (const cv::Exception& e) {
-    throw Error(ErrorKind::Io, "", "cannot write " + path + " (" + e.err + ")");
-  }
-  if (!fs.isOpened()) throw Error(ErrorKind::Io, "", "cannot write " + path);
+std::string camera_file_yaml(const CameraModel& model, const CalibrationReport& report) {
+  cv::FileStorage fs(".yaml", cv::FileStorage::WRITE | cv::FileStorage::MEMORY);
   const std::time_t now = std::time(nullptr);
   char stamp[64];
   std::strftime(stamp, sizeof stamp, "%Y-%m-%dT%H:%M:%SZ", std::gmtime(&now));
@@ -251,7 +246,27 @@ void write_camera_file(const std::string& path, const CameraModel& model,
       fs << "plane_image" << report.plane_image << "plane_reprojection_error" << report.plane_rms;
     }
   }
-  fs.release();
+  return fs.releaseAndGetString();
+}
+
+void write_camera_file(const std::string& path, const CameraModel& model,
+                       const CalibrationReport& report) {
+  const std::string text = camera_file_yaml(model, report);
+  const std::string part = path + ".part";
+  {
+    std::ofstream out(part, std::ios::binary | std::ios::trunc);
+    out << text;
+    if (!out.flush()) {
+      std::remove(part.c_str());
+      throw Error(ErrorKind::Io, "", "cannot write " + path);
+    }
+  }
+  std::error_code ec;
+  std::filesystem::rename(part, path, ec);
+  if (ec) {
+    std::remove(part.c_str());
+    throw Error(ErrorKind::Io, "", "cannot write " + path + " (" + ec.message() + ")");
+  }
 }
 
 }  // namespace armop::vision

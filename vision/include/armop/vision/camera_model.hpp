@@ -67,7 +67,10 @@ struct CalibrationReport {
 /// image_width, image_height, optional world_to_camera_rotation / world_to_camera_translation).
 /// Throws armop::ConfigError naming the file and the key.
 CameraModel read_camera_file(const std::string& path);
-/// Writes `model` (and the report) as OpenCV FileStorage YAML that OpenCV's tools read.
+/// `model` (and the report) as OpenCV FileStorage YAML text (what write_camera_file writes).
+std::string camera_file_yaml(const CameraModel& model, const CalibrationReport& report = {});
+/// Writes `model` (and the report) as OpenCV FileStorage YAML that OpenCV's tools read; the file
+/// appears whole or not at all.
 /// Throws armop::Error (Io) when the file cannot be written.
 void write_camera_file(const std::string& path, const CameraModel& model,
                        const CalibrationReport& report = {});

@@ -30,7 +30,9 @@ class CameraSource {
 ///   v4l2:DEV       V4L2 device index ("0") or path ("/dev/video0")
 ///   gst:PIPELINE   a GStreamer pipeline ending in appsink
 ///   file:VIDEO     a video file; file:GLOB an image sequence ("dir/*.png", sorted by name)
-///   aravis:NAME    a GenICam camera (USB3 / GigE Vision) by Aravis device id ("" or "any": first)
+///   aravis:NAME    a GenICam camera (USB3 / GigE Vision) by Aravis device id ("" or "any": first),
+///                  settings as a query: aravis:NAME?exposure=0.002&gain=3&fps=166&roi=0,0,968,608
+///                  &format=BayerRG8&timeout=1 (exposure, timeout [s]; gain [dB]; roi x,y,w,h [px])
 /// The synthetic camera is not a source here: it needs the plant's state (SyntheticCamera).
 /// Throws armop::Error (NotFound / Io / InvalidRequest) naming the spec.
 std::unique_ptr<CameraSource> open_camera(const std::string& spec, const CameraSetup& setup);
@@ -44,6 +46,9 @@ struct AravisSettings {
   std::string pixel_format;  ///< e.g. "BayerRG8", "Mono8" (empty: leave)
   double timeout = 1.0;      ///< grab timeout [s]
 };
+/// The cv::cvtColor code turning a GenICam 8-bit Bayer frame ("BayerRG8", "BayerBG8", "BayerGR8",
+/// "BayerGB8") into BGR; -1 for any other format.
+int opencv_bayer_code(const std::string& genicam_pixel_format);
 /// Whether this build has Aravis support.
 bool aravis_available();
 /// open_camera("aravis:NAME") with explicit settings.
