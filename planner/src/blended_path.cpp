@@ -35,7 +35,8 @@ Vector2d end_tangent(const Segment& s) {
 }  // namespace
 
 BlendedPath::BlendedPath(const Polyline& poly, double max_deviation,
-                         const std::vector<std::size_t>& stops) {
+                         const std::vector<std::size_t>& stops,
+                         const std::vector<double>& max_reach) {
   if (poly.size() < 2) {
     throw std::invalid_argument("BlendedPath: expected >= 2 points, got " +
                                 std::to_string(poly.size()));
@@ -45,6 +46,9 @@ BlendedPath::BlendedPath(const Polyline& poly, double max_deviation,
                                 std::to_string(max_deviation));
   }
   const std::size_t n = poly.size();
+  if (!max_reach.empty() && max_reach.size() != n) {
+    throw std::invalid_argument("BlendedPath: max_reach needs one entry per vertex");
+  }
   std::vector<double> leg(n - 1), src(n, 0.0);
   std::vector<Vector2d> dir(n - 1);
   for (std::size_t k = 0; k + 1 < n; ++k) {
@@ -73,7 +77,10 @@ BlendedPath::BlendedPath(const Polyline& poly, double max_deviation,
     }
     const double half = 0.5 * a;
     const double by_deviation = max_deviation * std::tan(half) / (1.0 / std::cos(half) - 1.0);
-    d[k] = std::min({by_deviation, 0.5 * leg[k - 1], 0.5 * leg[k]});
+    const double by_reach = max_reach.empty() ? by_deviation : max_reach[k];
+    if (!(by_reach >= 0.0)) throw std::invalid_argument("BlendedPath: max_reach must be >= 0");
+    d[k] = std::min({by_deviation, by_reach, 0.5 * leg[k - 1], 0.5 * leg[k]});
+    if (!(d[k] > 0.0)) sharp[k] = true;  // a corner without an arc: the path stops there
   }
 
   starts_.assign(1, 0.0);
@@ -109,7 +116,9 @@ BlendedPath::BlendedPath(const Polyline& poly, double max_deviation,
       p.turn = phi;
       p.source_start = src[v] - d[v];
       p.source_end = src[v] + d[v];
+      const double s0 = starts_.back();
       push(p, r * std::abs(phi));
+      blends_.push_back({v, s0, starts_.back(), d[v]});
     }
   }
 }

@@ -128,33 +128,59 @@ std::size_t drop_degenerate(TriangleMesh& mesh) {
 
 }  // namespace
 
-LoadedMesh load_mesh_file(const std::string& path) {
-  std::error_code ec;
-  if (!std::filesystem::exists(path, ec)) throw MeshError(path + ": no such file");
-  if (!std::filesystem::is_regular_file(path, ec)) throw MeshError(path + ": not a regular file");
-  Assimp::Importer importer;
-  std::string ext = std::filesystem::path(path).extension().string();
-  if (ext.empty() || !importer.IsExtensionSupported(ext)) {
-    throw MeshError(path + ": unsupported mesh format '" + ext +
-                    "' (assimp reads STL, OBJ, PLY, COLLADA .dae, glTF 2.0 .gltf/.glb, 3DS, ...)");
-  }
-  const aiScene* scene = importer.ReadFile(path, aiProcess_Triangulate);
+namespace {
+
+// What both loaders do once assimp has a scene: flatten the node tree, drop what is not a usable
+// triangle, refuse a file that leaves none. `name` is the file (or buffer) the messages name.
+LoadedMesh mesh_of_scene(const aiScene* scene, const Assimp::Importer& importer,
+                         const std::string& name) {
   if (scene == nullptr || scene->mRootNode == nullptr ||
       (scene->mFlags & AI_SCENE_FLAGS_INCOMPLETE) != 0) {
     const std::string why = importer.GetErrorString();
-    throw MeshError(path + ": cannot be read as a mesh" + (why.empty() ? "" : ": " + why));
+    throw MeshError(name + ": cannot be read as a mesh" + (why.empty() ? "" : ": " + why));
   }
   LoadedMesh out;
   std::map<std::array<double, 3>, int> index;
   collect(scene, scene->mRootNode, aiMatrix4x4(), index, out);
   out.dropped_degenerate = drop_degenerate(out.mesh);
   if (out.mesh.triangles.empty()) {
-    throw MeshError(path + ": the file contains no triangles" +
+    throw MeshError(name + ": the file contains no triangles" +
                     (out.dropped_degenerate > 0
                          ? " (" + std::to_string(out.dropped_degenerate) + " degenerate dropped)"
                          : std::string()));
   }
   return out;
+}
+
+void require_supported(const Assimp::Importer& importer, const std::string& ext,
+                       const std::string& name) {
+  if (ext.empty() || !importer.IsExtensionSupported(ext)) {
+    throw MeshError(name + ": unsupported mesh format '" + ext +
+                    "' (assimp reads STL, OBJ, PLY, COLLADA .dae, glTF 2.0 .gltf/.glb, 3DS, ...)");
+  }
+}
+
+}  // namespace
+
+LoadedMesh load_mesh_file(const std::string& path) {
+  std::error_code ec;
+  if (!std::filesystem::exists(path, ec)) throw MeshError(path + ": no such file");
+  if (!std::filesystem::is_regular_file(path, ec)) throw MeshError(path + ": not a regular file");
+  Assimp::Importer importer;
+  require_supported(importer, std::filesystem::path(path).extension().string(), path);
+  return mesh_of_scene(importer.ReadFile(path, aiProcess_Triangulate), importer, path);
+}
+
+LoadedMesh load_mesh_bytes(std::string_view bytes, const std::string& extension,
+                           const std::string& source_name) {
+  Assimp::Importer importer;
+  require_supported(importer, extension, source_name);
+  if (bytes.empty()) throw MeshError(source_name + ": the file is empty");
+  // assimp's hint is the extension without its dot.
+  const std::string hint = extension.substr(extension.front() == '.' ? 1 : 0);
+  return mesh_of_scene(importer.ReadFileFromMemory(bytes.data(), bytes.size(),
+                                                   aiProcess_Triangulate, hint.c_str()),
+                       importer, source_name);
 }
 
 // --- obstacles ------------------------------------------------------------------------------
@@ -405,9 +431,43 @@ fcl::Transform3d capsule_pose(const Vec2& a, const Vec2& b) {
   return T;
 }
 
+// Distance from the segment a-b in the plane z = 0 to an axis-aligned box: the z gap and the
+// in-plane distance add in squares (the segment has z = 0 throughout); in the plane, a segment
+// that misses the rectangle is nearest to it at one of its ends or at one of the corners.
+double segment_box_distance(const Vec2& a, const Vec2& b, const Eigen::AlignedBox3d& box) {
+  const double dz = std::max({0.0, box.min().z(), -box.max().z()});
+  const Eigen::Vector2d lo = box.min().head<2>(), hi = box.max().head<2>();
+  // Liang-Barsky: does the segment enter the rectangle?
+  const Vec2 d = b - a;
+  double t0 = 0.0, t1 = 1.0;
+  bool hits = true;
+  for (int k = 0; k < 2 && hits; ++k) {
+    if (d[k] == 0.0) {
+      hits = a[k] >= lo[k] && a[k] <= hi[k];
+      continue;
+    }
+    double ta = (lo[k] - a[k]) / d[k], tb = (hi[k] - a[k]) / d[k];
+    if (ta > tb) std::swap(ta, tb);
+    t0 = std::max(t0, ta);
+    t1 = std::min(t1, tb);
+    hits = t0 <= t1;
+  }
+  double d2 = 0.0;
+  if (!hits) {
+    const Eigen::AlignedBox2d rect(lo, hi);
+    d2 = std::min(rect.squaredExteriorDistance(a), rect.squaredExteriorDistance(b));
+    const double len2 = d.squaredNorm();
+    for (const Vec2& c : {lo, hi, Vec2(lo.x(), hi.y()), Vec2(hi.x(), lo.y())}) {
+      const double t = len2 > 0.0 ? std::clamp((c - a).dot(d) / len2, 0.0, 1.0) : 0.0;
+      d2 = std::min(d2, (a + t * d - c).squaredNorm());
+    }
+  }
+  return std::sqrt(d2 + dz * dz);
+}
+
 }  // namespace
 
-Clearance CollisionWorld::clearance(const Vec2& q, double tolerance) const {
+Clearance CollisionWorld::clearance(const Vec2& q, double tolerance, double enough) const {
   Clearance best;
   best.distance = std::numeric_limits<double>::infinity();
   best.obstacle = obstacles_.size();
@@ -420,24 +480,47 @@ Clearance CollisionWorld::clearance(const Vec2& q, double tolerance) const {
       fcl::CollisionObjectd(impl_->link2, capsule_pose(jp.elbow, jp.tool)),
       fcl::CollisionObjectd(impl_->tool, tool_pose)};
   const Eigen::Vector3d probe(jp.elbow.x(), jp.elbow.y(), 0.0);
-  // Axis-aligned boxes of the parts: their distance to an obstacle's bounds is a lower bound on
-  // the exact distance, so pairs that cannot beat the best so far skip FCL.
-  const auto part_box = [](const Vec2& a, const Vec2& b, double r) {
-    Eigen::AlignedBox3d box(Eigen::Vector3d(a.x(), a.y(), 0.0));
-    box.extend(Eigen::Vector3d(b.x(), b.y(), 0.0));
-    box.min().array() -= r;
-    box.max().array() += r;
-    return box;
+  // A part's distance to an obstacle's axis-aligned bounds is a lower bound on its exact
+  // distance (exact for an axis-aligned box), so pairs that cannot beat the best so far, or that
+  // are `enough` away, skip FCL.
+  const std::array<std::pair<Vec2, Vec2>, 3> axes = {
+      std::pair{jp.shoulder, jp.elbow}, std::pair{jp.elbow, jp.tool}, std::pair{jp.tool, jp.tool}};
+  const std::array<double, 3> radii = {arm_.link_radius[0], arm_.link_radius[1], arm_.tool_radius};
+  const auto lower_bound = [&](std::size_t p, std::size_t i) {
+    return segment_box_distance(axes[p].first, axes[p].second, obstacles_[i].bounds) - radii[p];
   };
-  const std::array<Eigen::AlignedBox3d, 3> boxes = {
-      part_box(jp.shoulder, jp.elbow, arm_.link_radius[0]),
-      part_box(jp.elbow, jp.tool, arm_.link_radius[1]), part_box(jp.tool, jp.tool, arm_.tool_radius)};
+  // The tool sphere lies inside link 2's capsule when it is no larger (it is centred on the
+  // capsule's end), so it can never be nearer than link 2: one FCL query less per obstacle.
+  const std::size_t part_count =
+      arm_.tool_radius <= arm_.link_radius[1] ? parts.size() - 1 : parts.size();
+  // Obstacles nearest first by their boxes' lower bounds, so that the pruning below skips more.
+  std::array<std::pair<double, std::size_t>, 16> order_small;
+  std::vector<std::pair<double, std::size_t>> order_large;
+  std::pair<double, std::size_t>* order = order_small.data();
+  if (obstacles_.size() > order_small.size()) {
+    order_large.resize(obstacles_.size());
+    order = order_large.data();
+  }
   for (std::size_t i = 0; i < obstacles_.size(); ++i) {
+    double lower = std::numeric_limits<double>::infinity();
+    for (std::size_t p = 0; p < part_count; ++p) lower = std::min(lower, lower_bound(p, i));
+    order[i] = {lower, i};
+  }
+  std::sort(order, order + obstacles_.size());
+  for (std::size_t rank = 0; rank < obstacles_.size(); ++rank) {
+    const std::size_t i = order[rank].second;
     double obstacle_min = std::numeric_limits<double>::infinity();
-    for (std::size_t p = 0; p < parts.size(); ++p) {
-      const double lower = boxes[p].exteriorDistance(obstacles_[i].bounds);
-      if (lower > 0.0 && lower >= best.distance) {
+    for (std::size_t p = 0; p < part_count; ++p) {
+      const double lower = lower_bound(p, i);
+      if (lower > 0.0 && (lower >= best.distance || lower >= enough)) {
         obstacle_min = std::min(obstacle_min, lower);
+        if (lower < best.distance) {  // only a bound: no contact to name but the pair
+          best.distance = lower;
+          best.obstacle = i;
+          best.part = static_cast<ArmPart>(p);
+          best.arm_point = best.obstacle_point = Eigen::Vector3d::Constant(std::nan(""));
+          best.inside = false;
+        }
         continue;
       }
       fcl::DistanceRequestd request(true, false, 0.0, tolerance,

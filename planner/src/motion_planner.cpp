@@ -23,6 +23,8 @@
 #include <limits>
 #include <mutex>
 
+#include "armop/planner/blended_path.hpp"
+
 namespace armop::planner {
 
 namespace ob = ompl::base;
@@ -87,7 +89,9 @@ class ClearanceMotionValidator : public ob::MotionValidator {
     const double min_step = min_advance(world_);
     double t = 0.0;
     while (true) {
-      const double c = world_.clearance(a + t * (b - a), check_tolerance(world_)).distance;
+      // Clearance enough to cover the rest of the motion in one step needs no exact query.
+      const double enough = margin + min_step + sweep * (1.0 - t);
+      const double c = world_.clearance(a + t * (b - a), check_tolerance(world_), enough).distance;
       if (c - margin < min_step) {
         fail(s1, s2, t, last_valid);
         return false;
@@ -99,7 +103,7 @@ class ClearanceMotionValidator : public ob::MotionValidator {
       t += (c - margin) / sweep;
       if (t >= 1.0) {
         // The end state must itself be valid (a planner asks for motions into unchecked states).
-        const double ce = world_.clearance(b, check_tolerance(world_)).distance;
+        const double ce = world_.clearance(b, check_tolerance(world_), margin + min_step).distance;
         if (ce - margin < min_step) {
           fail(s1, s2, 1.0 - (ce > margin ? (ce - margin) / sweep : 0.0), last_valid);
           return false;
@@ -183,7 +187,7 @@ std::optional<std::vector<Vec2>> ompl_path(const CollisionWorld& world, const Ve
   const double needed = world.arm().margin + min_advance(world);
   si->setStateValidityChecker([&world, needed, si_raw = si.get()](const ob::State* s) {
     return si_raw->satisfiesBounds(s) &&
-           world.clearance(to_vec(s), check_tolerance(world)).distance >= needed;
+           world.clearance(to_vec(s), check_tolerance(world), needed).distance >= needed;
   });
   si->setMotionValidator(std::make_shared<ClearanceMotionValidator>(si, world));
   si->setup();
@@ -229,9 +233,13 @@ Vec2 joint_speed_bound(const PlannedTrajectory& p, const RobotParams& robot) {
               std::max(p.report.qd_ratio[1], 1e-9) * robot.qd_max[1]);
 }
 
-// Time the polyline, re-check, insert midpoints where the spline strays, again.
-AutoPlannedTrajectory time_and_recheck(const CollisionWorld& world, std::vector<Vec2> path,
-                                       const TimingOptions& timing, const AutoPlanOptions& opt) {
+// The fallback timing: the waypoint spline through the polyline, re-checked; where the spline
+// strays, the midpoints of the segments around that time become waypoints, and it is timed
+// again.
+AutoPlannedTrajectory waypoint_spline_and_recheck(const CollisionWorld& world,
+                                                  std::vector<Vec2> path,
+                                                  const TimingOptions& timing,
+                                                  const AutoPlanOptions& opt) {
   AutoPlannedTrajectory out;
   for (int round = 0;; ++round) {
     out.planned = plan_joint_waypoints(world.robot(), path, timing);
@@ -262,35 +270,173 @@ AutoPlannedTrajectory time_and_recheck(const CollisionWorld& world, std::vector<
   return out;
 }
 
+// The clearance the rounded corners keep: the margin plus a twentieth of it, room for the fitted
+// spline's own small deviation from the rounded path (which the timed re-check verifies).
+double blend_level(const CollisionWorld& world) { return 1.05 * world.arm().margin; }
+
+// K: sweep_bound(dq) <= K |dq| for any joint-space step dq (Cauchy-Schwarz), so a joint-space
+// curve of length L moves no arm point by more than K L.
+double displacement_per_radian(const CollisionWorld& world) {
+  return std::hypot(world.sweep_bound(Vec2(1.0, 0.0)), world.sweep_bound(Vec2(0.0, 1.0)));
+}
+
+// Whether the arc of `blend` keeps blend_level everywhere: conservative advancement along it
+// (from a point of clearance c the next check is (c - level) / K of arc length further).
+bool blend_is_clear(const CollisionWorld& world, const BlendedPath& rounded,
+                    const BlendedPath::Blend& blend) {
+  const double level = blend_level(world);
+  const double k = displacement_per_radian(world);
+  const double min_step = min_advance(world) / k;
+  for (double s = blend.s0;;) {
+    const double enough = level + min_step * k + k * (blend.s1 - s);
+    const double c =
+        world.clearance(rounded.evaluate(s).p, check_tolerance(world), enough).distance;
+    const double step = (c - level) / k;
+    if (step < min_step) return false;
+    if (s >= blend.s1) return true;
+    s = std::min(blend.s1, s + step);
+  }
+}
+
+// Corner reach for every vertex of `path`: as far as each arc stays clear (halving from half the
+// shorter leg), at least what the vertex's own clearance guarantees: every arc point is within
+// the reach of its vertex, so (c_vertex - level) / K keeps the level without a check.
+std::vector<double> clear_corner_reach(const CollisionWorld& world, const std::vector<Vec2>& path,
+                                       std::vector<double>& guaranteed) {
+  const std::size_t n = path.size();
+  const double level = blend_level(world);
+  const double k = displacement_per_radian(world);
+  std::vector<double> reach(n, 0.0);
+  guaranteed.assign(n, 0.0);
+  for (std::size_t v = 1; v + 1 < n; ++v) {
+    const double half_leg =
+        0.5 * std::min((path[v] - path[v - 1]).norm(), (path[v + 1] - path[v]).norm());
+    // No arc reaches beyond half a leg: clearance beyond what that needs is not asked for.
+    const double c = world.clearance(path[v], check_tolerance(world), level + k * half_leg).distance;
+    guaranteed[v] = std::min(half_leg, std::max(0.0, (c - level) / k));
+    reach[v] = half_leg;
+  }
+  constexpr int kHalvings = 12;
+  for (int round = 0; round < kHalvings; ++round) {
+    const BlendedPath rounded(path, 1e3, {}, reach);
+    bool changed = false;
+    for (const BlendedPath::Blend& b : rounded.blends()) {
+      if (reach[b.vertex] <= guaranteed[b.vertex] || blend_is_clear(world, rounded, b)) continue;
+      reach[b.vertex] = std::max(guaranteed[b.vertex], 0.5 * b.reach);
+      changed = true;
+    }
+    if (!changed) return reach;
+  }
+  return guaranteed;
+}
+
+// The polyline timed near time-optimally (plan_joint_path) with its corners rounded as far as
+// the clearance allows, re-checked densely in time; where the timed trajectory comes closer than
+// the margin, the corner nearest to that configuration is rounded less (at last kept sharp) or,
+// away from any corner, the spline gets knots twice as dense; then timed again. Nothing if that
+// does not converge within the rounds (the caller falls back to the waypoint spline).
+std::optional<AutoPlannedTrajectory> near_optimal_and_recheck(const CollisionWorld& world,
+                                                              const std::vector<Vec2>& path,
+                                                              const TimingOptions& timing,
+                                                              const AutoPlanOptions& opt) {
+  std::vector<double> guaranteed;
+  JointPathOptions shape;
+  shape.corner_reach = clear_corner_reach(world, path, guaranteed);
+  AutoPlannedTrajectory out;
+  // Corners are rounded no less than this before they are kept sharp [rad], knots no denser.
+  constexpr double kMinReach = 1e-4;
+  constexpr double kMinKnotSpacing = 1e-3;
+  for (int round = 0; round <= opt.max_recheck_rounds; ++round) {
+    try {
+      out.planned = plan_joint_path(world.robot(), path, shape, timing);
+    } catch (const PlanningError&) {
+      return std::nullopt;  // e.g. the fitted spline overshoots a joint limit: the fallback's turn
+    }
+    const TrajectoryClearance c = check_trajectory(
+        world, out.planned.spline, joint_speed_bound(out.planned, world.robot()), opt.recheck_step);
+    out.report.clearance = c;
+    out.report.recheck_rounds = round;
+    if (c.clean) {
+      out.joint_path = path;
+      out.report.waypoints = path.size();
+      return out;
+    }
+    Vec2 q, qd, qdd;
+    out.planned.spline.evaluate(c.t_first, q, qd, qdd);
+    std::size_t nearest = 0;
+    double best = std::numeric_limits<double>::infinity();
+    for (std::size_t v = 1; v + 1 < path.size(); ++v) {
+      const double d = (path[v] - q).norm() - shape.corner_reach[v];
+      if (shape.corner_reach[v] > 0.0 && d < best) best = d, nearest = v;
+    }
+    // Near a rounded corner (within its reach, plus the spline's stray): round it less.
+    if (nearest != 0 && best <= shape.corner_reach[nearest]) {
+      double& r = shape.corner_reach[nearest];
+      const double g = guaranteed[nearest];
+      r = r > 2.0 * g && r > 2.0 * kMinReach ? 0.5 * r : (r > g ? g : 0.0);
+    } else if (shape.knot_spacing > kMinKnotSpacing) {
+      shape.knot_spacing *= 0.5;
+    } else {
+      return std::nullopt;
+    }
+  }
+  return std::nullopt;
+}
+
+// Near-optimal timing with its re-check; the waypoint spline if that does not come clean.
+AutoPlannedTrajectory time_and_recheck(const CollisionWorld& world, const std::vector<Vec2>& path,
+                                       const TimingOptions& timing, const AutoPlanOptions& opt) {
+  if (std::optional<AutoPlannedTrajectory> fast = near_optimal_and_recheck(world, path, timing, opt)) {
+    return std::move(*fast);
+  }
+  return waypoint_spline_and_recheck(world, path, timing, opt);
+}
+
 }  // namespace
 
 TrajectoryClearance check_trajectory(const CollisionWorld& world, const JointSpline& spline,
                                      const Vec2& qd_bound, double max_step) {
-  TrajectoryClearance out;
-  out.min_distance = std::numeric_limits<double>::infinity();
   const double margin = world.arm().margin;
   const double speed = world.sweep_bound(qd_bound);  // [m/s] bound on any arm point's speed
   const double T = spline.duration();
-  Vec2 q, qd, qdd;
-  for (double t = 0.0;; ) {
-    spline.evaluate(t, q, qd, qdd);
-    const Clearance c = world.clearance(q);
-    ++out.checks;
-    if (c.distance < out.min_distance) {
-      out.min_distance = c.distance;
-      out.t_min = t;
-      out.at_min = c;
+  // Obstacle-part pairs farther than the closest approach so far, and far enough for a step of
+  // kFarHorizon, need no exact distance (`far` false: every pair is queried).
+  constexpr double kFarHorizon = 0.05;  // [s]
+  const auto pass = [&](bool far) {
+    TrajectoryClearance out;
+    out.min_distance = std::numeric_limits<double>::infinity();
+    Vec2 q, qd, qdd;
+    for (double t = 0.0;;) {
+      spline.evaluate(t, q, qd, qdd);
+      const double enough = far ? std::max(out.min_distance, margin + speed * kFarHorizon)
+                                : std::numeric_limits<double>::infinity();
+      const Clearance c = world.clearance(q, 0.0, enough);
+      ++out.checks;
+      if (c.distance < out.min_distance) {
+        out.min_distance = c.distance;
+        out.t_min = t;
+        out.at_min = c;
+      }
+      if (c.distance < margin && out.clean) {
+        out.clean = false;
+        out.t_first = t;
+        out.first = c;
+      }
+      if (t >= T) break;
+      double step = max_step;
+      if (c.distance > margin && speed > 0.0) step = std::max(step, (c.distance - margin) / speed);
+      if (!std::isfinite(step)) step = T;
+      t = std::min(T, t + step);
     }
-    if (c.distance < margin && out.clean) {
-      out.clean = false;
-      out.t_first = t;
-      out.first = c;
-    }
-    if (t >= T) break;
-    double step = max_step;
-    if (c.distance > margin && speed > 0.0) step = std::max(step, (c.distance - margin) / speed);
-    if (!std::isfinite(step)) step = T;
-    t = std::min(T, t + step);
+    return out;
+  };
+  TrajectoryClearance out = pass(true);
+  // The closest approach is exact unless the whole trajectory stayed that far (then it was only
+  // bounded): check again exactly, which takes long steps out there.
+  if (std::isfinite(out.min_distance) && !out.at_min.arm_point.allFinite()) {
+    const std::size_t checks = out.checks;
+    out = pass(false);
+    out.checks += checks;
   }
   return out;
 }

@@ -217,6 +217,12 @@ void throw_below_minimum(double minimum, double requested) {
   throw Error(ErrorKind::Infeasible, "duration", msg.str());
 }
 
+// The bound of a joint-space polyline: its TOPP-RA, resting at every waypoint.
+double joint_polyline_bound(const std::vector<Vec2>& waypoints, const PathLimits& limits) {
+  const JointPathSamples line = joint_polyline(waypoints, 400);
+  return line.s.size() >= 2 ? time_optimal_profile(line, limits).duration() : 0.0;
+}
+
 // The waypoint spline (exact for two waypoints: its shape is fixed and only the scale is
 // chosen), slowed down uniformly where the current headroom needs it.
 PlannedTrajectory joint_waypoints(const RobotParams& model, const std::vector<Vec2>& waypoints,
@@ -244,8 +250,7 @@ PlannedTrajectory joint_waypoints(const RobotParams& model, const std::vector<Ve
     out.spline = stretched_in_time(optimal, factor);
   }
   progress.report(0.4, "time-optimal bound");
-  const JointPathSamples line = joint_polyline(waypoints, 400);
-  if (line.s.size() >= 2) out.report.bound = time_optimal_profile(line, limits).duration();
+  out.report.bound = joint_polyline_bound(waypoints, limits);
   out.report.method = TimingMethod::kWaypointSpline;
   sample_and_check(model, out, timing, waypoints.size(), progress.part(0.5, 1.0));
   progress.report(1.0, "done");
@@ -455,6 +460,70 @@ std::string describe_active_limits(const TrajectoryReport& r) {
   if (r.active_limits.size() > kShown) {
     out += ", ... (" + std::to_string(r.active_limits.size() - kShown) + " more)";
   }
+  return out;
+}
+
+namespace {
+// The joint-space grid of plan_joint_path [rad] and the fitted spline's knot distance [rad].
+constexpr double kJointGridStep = 1e-2;
+constexpr double kJointKnotDistance = 0.02;
+// Caps the rounding by reach alone (BlendedPath also takes a deviation bound).
+constexpr double kUnboundedDeviation = 1e3;
+}  // namespace
+
+PlannedTrajectory plan_joint_path(const RobotParams& model, const std::vector<Vec2>& waypoints,
+                                  const JointPathOptions& opt, const TimingOptions& timing,
+                                  const PlanProgress* progress) {
+  validate_timing(timing);
+  validate_time_options(timing);
+  if (!opt.corner_reach.empty() && opt.corner_reach.size() != waypoints.size()) {
+    throw std::invalid_argument("plan_joint_path: corner_reach needs one entry per waypoint");
+  }
+  if (!(opt.knot_spacing > 0.0)) {
+    throw std::invalid_argument("plan_joint_path: knot_spacing must be > 0");
+  }
+  const ProgressRange whole(progress);
+  whole.report(0.0, "rounding corners");
+  Polyline poly;
+  std::vector<double> reach;
+  for (std::size_t i = 0; i < waypoints.size(); ++i) {
+    if (!poly.empty() && (waypoints[i] - poly.back()).norm() <= 1e-12) continue;
+    poly.push_back(waypoints[i]);
+    reach.push_back(opt.corner_reach.empty() ? 0.0 : opt.corner_reach[i]);
+  }
+  // A move that stands still has no path to parameterise: the waypoint spline holds it.
+  if (poly.size() < 2) return joint_waypoints(model, waypoints, timing, whole);
+  const BlendedPath rounded(poly, kUnboundedDeviation, {}, reach);
+  const std::vector<double> grid = rounded.grid(kJointGridStep, kGridTurn);
+  JointPathSamples samples;
+  for (double s : grid) {
+    const PathPoint pt = rounded.evaluate(s);
+    samples.s.push_back(s);
+    samples.q.push_back(pt.p);
+    samples.dq.push_back(pt.tangent);
+    samples.ddq.push_back(pt.curvature);
+  }
+  samples.rest = detail::rest_indices(rounded, grid);
+  const PathLimits limits = path_limits(model, timing);
+  whole.report(0.1, "time-optimal profile and spline");
+  ProfileSplineOptions fit;
+  fit.knot_spacing = opt.knot_spacing;
+  fit.max_knot_distance = kJointKnotDistance;
+  const ProfileSpline fitted = fit_profile_spline(samples, limits, fit);
+  const double minimum = fitted.spline.duration();
+  PlannedTrajectory out;
+  if (timing.duration) {
+    if (*timing.duration < minimum) throw_below_minimum(minimum, *timing.duration);
+    out.spline = stretched_in_time(fitted.spline, *timing.duration / minimum);
+  } else {
+    out.spline = timing.time_scale != 1.0 ? stretched_in_time(fitted.spline, timing.time_scale)
+                                          : fitted.spline;
+  }
+  whole.report(0.7, "time-optimal bound");
+  out.report.bound = joint_polyline_bound(poly, limits);
+  out.report.method = TimingMethod::kNearOptimal;
+  sample_and_check(model, out, timing, fitted.knots.size(), whole.part(0.8, 1.0));
+  whole.report(1.0, "done");
   return out;
 }
 

@@ -104,6 +104,11 @@ TEST(MotionPlanner, RandomLayoutsGiveCleanTimedTrajectories) {
       p.planned.spline.evaluate(p.planned.spline.duration(), q, qd, qdd);
       EXPECT_LT((q - goal).norm(), 1e-9);
       expect_clean_and_within_limits(world, p);
+      // Timed near time-optimally (not the waypoint-spline fallback), against the polyline's
+      // own bound (which stops at every corner; rounding the corners goes below it).
+      EXPECT_EQ(p.planned.report.method, TimingMethod::kNearOptimal);
+      EXPECT_GT(p.planned.report.bound, 0.0);
+      EXPECT_LE(p.planned.report.bound_ratio(), 1.12);
     } catch (const PlanningError& e) {
       // A layout may separate start and goal (link 1 cannot pass an obstacle within its length);
       // then the answer must be that no path was found in time.
@@ -111,6 +116,55 @@ TEST(MotionPlanner, RandomLayoutsGiveCleanTimedTrajectories) {
     }
   }
   EXPECT_GE(solved, attempts * 2 / 3);
+}
+
+TEST(MotionPlanner, RandomEnclosedGoalsRunOutOfTime) {
+  // Seeded random goal configurations, each boxed in by four balls: one on each side of the
+  // middle of link 1 and of link 2, 15 mm beyond the links' capsules. The goal itself is valid,
+  // but any motion of either link brings it within the margin of a ball, so no path leaves it.
+  std::mt19937 rng(17122026);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  const RobotParams robot;
+  const ArmCollisionGeometry arm;
+  int enclosed = 0;
+  for (int layout = 0; layout < 4; ++layout) {
+    SCOPED_TRACE(layout);
+    const Vec2 goal(-2.0 + 4.0 * u(rng), (u(rng) < 0.5 ? -1.0 : 1.0) * (0.8 + 1.0 * u(rng)));
+    const JointPoints jp = joint_points(robot, goal);
+    std::vector<ObstacleSpec> specs;
+    const double rb = 0.03, gap = 0.015;
+    const auto beside = [&](const Vec2& a, const Vec2& b, double link_radius, const std::string& name) {
+      const Vec2 mid = 0.5 * (a + b), n = Vec2(-(b - a).y(), (b - a).x()).normalized();
+      for (double side : {-1.0, 1.0}) {
+        const Vec2 c = mid + side * (link_radius + rb + gap) * n;
+        specs.push_back(sphere(name + (side < 0 ? "-" : "+"), Eigen::Vector3d(c.x(), c.y(), 0.0), rb));
+      }
+    };
+    beside(jp.shoulder, jp.elbow, arm.link_radius[0], "link1");
+    beside(jp.elbow, jp.tool, arm.link_radius[1], "link2");
+    const CollisionWorld world = world_of(specs);
+    if (world.clearance(goal).distance < 0.012) continue;  // a ball touches the other link
+    ++enclosed;
+    Vec2 start;
+    do {
+      start = Vec2(robot.q_min[0] + u(rng) * (robot.q_max[0] - robot.q_min[0]),
+                   robot.q_min[1] + u(rng) * (robot.q_max[1] - robot.q_min[1]));
+    } while (world.clearance(start).distance < 0.02 || (start - goal).norm() < 0.5);
+    AutoPlanOptions opt;
+    opt.seed = 1 + layout;
+    opt.time_limit = 0.2;
+    try {
+      (void)plan_joint_around_obstacles(world, start, {goal}, {}, opt);
+      ADD_FAILURE() << "a path out of the enclosed goal";
+    } catch (const PlanningError& e) {
+      EXPECT_EQ(e.field(), "time");
+      EXPECT_NE(std::string(e.what()).find("no collision-free path found within the planning "
+                                           "time of 0.20 s (rrtconnect)"),
+                std::string::npos)
+          << e.what();
+    }
+  }
+  EXPECT_GE(enclosed, 3);
 }
 
 TEST(MotionPlanner, SameSeedSamePlan) {
@@ -134,9 +188,14 @@ TEST(MotionPlanner, FreeSpaceIsTheDirectMove) {
   const AutoPlannedTrajectory p = plan_joint_around_obstacles(world, a, {b}, {}, opt);
   EXPECT_EQ(p.joint_path.size(), 2u);
   EXPECT_EQ(p.report.recheck_rounds, 0);
-  // The same as the planner's direct joint-space move.
+  // The direct joint-space move, timed near time-optimally: faster than the waypoint spline's
+  // move, within a few per cent of the same TOPP-RA bound.
   const PlannedTrajectory direct = plan_joint_waypoints(world.robot(), {a, b}, {});
-  EXPECT_NEAR(p.planned.report.duration, direct.report.duration, 1e-12);
+  EXPECT_EQ(p.planned.report.method, TimingMethod::kNearOptimal);
+  EXPECT_LT(p.planned.report.duration, direct.report.duration);
+  EXPECT_NEAR(p.planned.report.bound, direct.report.bound, 1e-12);
+  EXPECT_GE(p.planned.report.bound_ratio(), 1.0);
+  EXPECT_LE(p.planned.report.bound_ratio(), 1.1);
 }
 
 TEST(MotionPlanner, StartOrGoalInCollisionIsNamed) {

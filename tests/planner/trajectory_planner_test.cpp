@@ -273,5 +273,59 @@ TEST(TrajectoryPlanner, PointToPointIsSlowedDownUniformlyToKeepTheCurrentHeadroo
   EXPECT_THROW(plan_point_to_point(p, Vec2(0.6, 0.2), Vec2(0.0, 1.0636), Elbow::Up, bad), Error);
 }
 
+// Distance from q to a joint-space polyline (point-segment distances, independent of the
+// rounding's geometry).
+double distance_to_polyline(const Vec2& q, const std::vector<Vec2>& line) {
+  double best = std::numeric_limits<double>::infinity();
+  for (std::size_t k = 0; k + 1 < line.size(); ++k) {
+    const Vec2 d = line[k + 1] - line[k];
+    const double t = std::clamp((q - line[k]).dot(d) / d.squaredNorm(), 0.0, 1.0);
+    best = std::min(best, (line[k] + t * d - q).norm());
+  }
+  return best;
+}
+
+TEST(TrajectoryPlanner, JointPathRoundsCornersWithinTheirReachAndBeatsTheStoppingBound) {
+  const RobotParams p;
+  const std::vector<Vec2> line = {Vec2(-1.0, -0.5), Vec2(0.0, 0.6), Vec2(0.8, 0.1), Vec2(1.2, 1.0)};
+  JointPathOptions sharp;
+  const PlannedTrajectory stop = plan_joint_path(p, line, sharp, {});
+  JointPathOptions round;
+  round.corner_reach = {0.0, 0.15, 0.05, 0.0};
+  const PlannedTrajectory fast = plan_joint_path(p, line, round, {});
+  for (const PlannedTrajectory* t : {&stop, &fast}) {
+    EXPECT_EQ(t->report.method, TimingMethod::kNearOptimal);
+    check_trajectory_limits(p, t->trajectory);
+    EXPECT_LT(t->report.u_ratio.maxCoeff(), 0.8 * (1.0 + 1e-3));
+    Vec2 q, qd, qdd;
+    for (double at : {0.0, t->spline.duration()}) {
+      t->spline.evaluate(at, q, qd, qdd);
+      EXPECT_LT(qd.norm(), 1e-9);
+    }
+    t->spline.evaluate(t->spline.duration(), q, qd, qdd);
+    EXPECT_LT((q - line.back()).norm(), 1e-9);
+  }
+  // Stopping at every corner: within a few per cent of the polyline's own TOPP-RA bound.
+  EXPECT_GE(stop.report.bound_ratio(), 0.999);
+  EXPECT_LE(stop.report.bound_ratio(), 1.1);
+  // Rounded: faster than stopping, and every point within the largest reach of the polyline
+  // (an arc point lies within its reach of the vertex; the spline adds well under a mrad).
+  EXPECT_LT(fast.report.duration, stop.report.duration);
+  EXPECT_LT(fast.report.bound_ratio(), 1.0);
+  EXPECT_EQ(fast.report.bound, stop.report.bound);
+  Vec2 q, qd, qdd;
+  double worst = 0.0, worst_sharp = 0.0;
+  for (double t = 0.0; t <= fast.spline.duration(); t += 1e-3) {
+    fast.spline.evaluate(t, q, qd, qdd);
+    worst = std::max(worst, distance_to_polyline(q, line));
+  }
+  for (double t = 0.0; t <= stop.spline.duration(); t += 1e-3) {
+    stop.spline.evaluate(t, q, qd, qdd);
+    worst_sharp = std::max(worst_sharp, distance_to_polyline(q, line));
+  }
+  EXPECT_LT(worst, 0.15 * 0.5);  // the arc's deviation is reach tan(phi / 4) < reach / 2
+  EXPECT_LT(worst_sharp, 1e-3);
+}
+
 }  // namespace
 }  // namespace armop::planner

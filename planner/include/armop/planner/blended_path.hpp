@@ -32,9 +32,23 @@ class BlendedPath {
  public:
   /// `polyline`: >= 2 points, no consecutive duplicates (as flatten() gives). `max_deviation` >= 0
   /// (0 keeps every vertex sharp). `stops`: indices of vertices to keep sharp whatever the
-  /// deviation allows. Throws std::invalid_argument on bad input.
+  /// deviation allows. `max_reach` (empty, or one entry per vertex, >= 0): how far from vertex k
+  /// its arc may start on either leg; every point of that arc lies in the triangle of the vertex
+  /// and the two tangent points, so within max_reach[k] of the vertex (0 keeps it sharp). A motion
+  /// planner sizes it by the clearance there. Throws std::invalid_argument on bad input.
   BlendedPath(const Polyline& polyline, double max_deviation,
-              const std::vector<std::size_t>& stops = {});
+              const std::vector<std::size_t>& stops = {},
+              const std::vector<double>& max_reach = {});
+
+  /// One rounded vertex: its index in the polyline and where its arc lies on the blended path.
+  struct Blend {
+    std::size_t vertex = 0;
+    double s0 = 0.0;  ///< arc start (arc length along the blended path)
+    double s1 = 0.0;  ///< arc end
+    double reach = 0.0;  ///< distance of the tangent points from the vertex
+  };
+  /// The arcs, in path order.
+  [[nodiscard]] const std::vector<Blend>& blends() const { return blends_; }
 
   /// Total arc length of the blended path.
   [[nodiscard]] double length() const { return starts_.back(); }
@@ -65,6 +79,7 @@ class BlendedPath {
   std::vector<Primitive> primitives_;
   std::vector<double> starts_;  ///< arc length at each primitive's start, plus the total
   std::vector<double> sharp_;
+  std::vector<Blend> blends_;
 };
 
 /// Polyline vertices of `flatten(segments, ...)` output where the drawing has a corner: the

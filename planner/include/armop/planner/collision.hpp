@@ -19,9 +19,11 @@
 #include <Eigen/Geometry>
 #include <array>
 #include <cstddef>
+#include <limits>
 #include <memory>
 #include <stdexcept>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "armop/model/robot_params.hpp"
@@ -61,6 +63,11 @@ class MeshError : public std::runtime_error {
 /// Reads any format assimp supports (STL, OBJ, PLY, COLLADA, glTF 2.0, 3DS, ...). Throws MeshError
 /// with a sentence naming the file.
 [[nodiscard]] LoadedMesh load_mesh_file(const std::string& path);
+/// The same from bytes in memory (single-file formats only: an OBJ's .mtl or a glTF's external
+/// buffers cannot be found). `extension` (".stl", ".obj", ...) picks the format the way the file
+/// name would; messages name `source_name`. Throws MeshError.
+[[nodiscard]] LoadedMesh load_mesh_bytes(std::string_view bytes, const std::string& extension,
+                                         const std::string& source_name);
 
 enum class ObstacleKind { kMesh, kBox, kCylinder, kSphere };
 [[nodiscard]] const char* to_string(ObstacleKind kind);
@@ -128,8 +135,14 @@ class CollisionWorld {
   /// = obstacles().size() without obstacles).
   /// With `tolerance` > 0 [m] the distance is a lower bound within `tolerance` of the exact one
   /// (FCL prunes its mesh traversal by it and GJK stops earlier; the result is reduced by it),
-  /// which is faster: what the planner's checks use.
-  [[nodiscard]] Clearance clearance(const Vec2& q, double tolerance = 0.0) const;
+  /// which is faster: what the planner's checks use. Pairs of an arm part and an obstacle whose
+  /// cheap lower bound (the part's distance to the obstacle's axis-aligned bounds) is at least
+  /// `enough` [m] are not queried: a caller that only needs to know whether the clearance
+  /// reaches `enough` then gets a lower bound (>= enough when every pair is that far, its points
+  /// NaN when that bound is the minimum).
+  [[nodiscard]] Clearance clearance(
+      const Vec2& q, double tolerance = 0.0,
+      double enough = std::numeric_limits<double>::infinity()) const;
   /// clearance(q).distance < margin.
   [[nodiscard]] bool in_collision(const Vec2& q) const;
   /// An upper bound on how far any point of the arm moves [m] when the joints move along the

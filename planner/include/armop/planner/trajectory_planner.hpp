@@ -155,6 +155,28 @@ PlannedTrajectory plan_point_to_point(const RobotParams& model, const Vec2& from
                                       Elbow elbow, const TimingOptions& timing,
                                       const PlanProgress* progress = nullptr);
 
+/// How plan_joint_path rounds and fits a joint-space polyline.
+struct JointPathOptions {
+  /// One entry per waypoint (or empty: every corner sharp, the arm stops there) [rad of
+  /// joint-space distance]: how far from the waypoint its rounding arc may start on either leg
+  /// (BlendedPath's max_reach: every point of the arc is within that distance of the waypoint,
+  /// so a caller that knows the clearance there can size it to keep a margin).
+  std::vector<double> corner_reach;
+  double knot_spacing = 0.01;  ///< [s] between the fitted spline's knots, > 0
+};
+
+/// A joint-space polyline (a motion planner's path) timed near time-optimally
+/// (TimingMethod::kNearOptimal): its corners rounded by circular arcs in joint space within
+/// `path.corner_reach`, TOPP-RA along the rounded path under the velocity, acceleration and
+/// current-headroom limits, a C2 spline fitted to that profile (knots every `path.knot_spacing`,
+/// at most 0.02 rad apart, local re-timing), then sampled. The spline passes through the rounded
+/// path at its knots and rests at both ends. `timing.time_scale` or `timing.duration` stretch
+/// that timing uniformly. The report's bound is the polyline's own time-optimal duration,
+/// stopping at every waypoint (as plan_joint_waypoints reports it), so rounding can go below 1.
+PlannedTrajectory plan_joint_path(const RobotParams& model, const std::vector<Vec2>& waypoints,
+                                  const JointPathOptions& path, const TimingOptions& timing,
+                                  const PlanProgress* progress = nullptr);
+
 /// A drawn path (world metres) timed near time-optimally (TimingMethod::kNearOptimal): corners
 /// rounded within 0.4 x `path.tolerance`, IK on one branch with continuous angles, TOPP-RA under
 /// the velocity, acceleration and current-headroom limits, a C2 spline fitted to that profile,
