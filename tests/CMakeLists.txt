@@ -42,6 +42,9 @@ target_link_libraries(server_http_hardware_test PRIVATE PkgConfig::HTTPLIB nlohm
 # --- server_http_obstacles_test (owner: obstacles) ---
 target_link_libraries(server_http_obstacles_test PRIVATE PkgConfig::HTTPLIB nlohmann_json::nlohmann_json)
 # --- end server_http_obstacles_test ---
+# --- server_http_camera_test (owner: vserve) ---
+target_link_libraries(server_http_camera_test PRIVATE PkgConfig::HTTPLIB nlohmann_json::nlohmann_json)
+# --- end server_http_camera_test ---
 
 add_test(NAME layering_check COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/layering_check.sh ${PROJECT_SOURCE_DIR})
 

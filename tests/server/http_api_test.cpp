@@ -136,6 +136,7 @@ class HttpApi : public ::testing::Test {
 const std::set<std::tuple<std::string, std::string, std::string>> kEndpoints = {
     {"GET", "/api", "viewer"},
     {"GET", "/api/status", "viewer"},
+    {"GET", "/api/camera/snapshot.jpg", "viewer"},
     {"GET", "/api/events", "viewer"},
     {"GET", "/api/scene", "viewer"},
     {"GET", "/api/scene/template.svg", "viewer"},

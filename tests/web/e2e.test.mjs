@@ -329,6 +329,33 @@ test('browser on the obstacle scene: obstacles drawn, auto plan around the post,
       assert.ok(await page.isChecked('#plan-auto'), 'avoid obstacles is off on a scene with obstacles');
     });
 
+    await t.test('start and goal picked by clicking the workspace: the plan around the post is drawn with its minimum clearance marked', async () => {
+      // World metres to canvas pixels as the workspace view reports its transform.
+      const clickWorld = async ([x, y]) => {
+        const v = JSON.parse(await page.$eval('#workspace', (el) => el.dataset.view));
+        await page.click('#workspace', { position: { x: v.ox + v.scale * x, y: v.oy - v.scale * y } });
+      };
+      await clickWorld([0.6, 0.5]);
+      await clickWorld([-0.2, 0.7]);
+      // The clicks filled in the points (to a pixel, a few millimetres).
+      for (const [id, want] of [['from-x', 0.6], ['from-y', 0.5], ['to-x', -0.2], ['to-y', 0.7]]) {
+        const got = Number(await page.inputValue(`#${id}`));
+        assert.ok(Math.abs(got - want) < 0.01, `#${id} is ${got} after the click, expected about ${want}`);
+      }
+      await page.selectOption('#plan-planner', 'rrtconnect');
+      await page.click('#plan-btn');
+      await page.waitForSelector('#plan-summary:not([hidden])', { timeout: 60000 });
+      const figures = await page.textContent('#plan-figures');
+      const shown = figures.match(/min clearance\s*([0-9.]+) mm/);
+      assert.ok(shown, `no minimum clearance in the plan figures: ${figures}`);
+      assert.ok(Number(shown[1]) >= 10, `clearance ${shown[1]} mm is below the 10 mm margin`);
+      // The planned tool path is drawn, and the marker carries the same clearance.
+      await page.waitForFunction(() => Number(document.querySelector('#workspace').dataset.pathPoints) > 10, null, { timeout: 10000 });
+      const marker = await page.$eval('#workspace', (el) => el.dataset.clearance);
+      assert.match(marker, new RegExp(`^min clearance ${shown[1].replace('.', '\\.')} mm \\(`));
+      await shot(page, 'obstacles-0-clicked-plan');
+    });
+
     await t.test('an auto plan around the post: done, with the minimum clearance', async () => {
       await page.fill('#from-x', '0.6');
       await page.fill('#from-y', '0.5');
@@ -349,6 +376,51 @@ test('browser on the obstacle scene: obstacles drawn, auto plan around the post,
       await page.waitForFunction(() => /collides/.test(document.querySelector('#plan-error').textContent), null, { timeout: 60000 });
       assert.match(await page.textContent('#plan-error'), /obstacle 'post'/);
       await shot(page, 'obstacles-2-refused');
+    });
+  });
+});
+
+// The camera panel on `armop serve --camera synthetic`: the newest frame loads as an image of the
+// camera's size, the overlay toggles the annotated snapshot, the measured angles and the cycle's
+// parts (the paper's Figure 9) are shown, and the run controls offer the feedback choice.
+test('browser camera panel: live image, overlay toggle, measured angles, cycle doughnut', { timeout: 120000 }, async (t) => {
+  await withServedBrowser('armop-web-e2e-cam-', ['--camera', 'synthetic'], async ({ urls, page }) => {
+    await page.goto(urls.operator);
+    await page.waitForSelector('#st-conn[data-level="ok"]', { timeout: 15000 });
+
+    await t.test('the panel shows a loaded frame of the camera size, overlay on', async () => {
+      await page.waitForSelector('#camera-card[data-camera="synthetic"]', { timeout: 15000 });
+      await page.waitForFunction(() => {
+        const img = document.querySelector('#camera-img');
+        return !img.hidden && img.complete && img.naturalWidth > 0 && img.dataset.annotated === '1';
+      }, null, { timeout: 30000 });
+      const size = await page.$eval('#camera-img', (img) => [img.naturalWidth, img.naturalHeight]);
+      assert.deepEqual(size, [1936, 1216]);
+      await page.waitForFunction(() => /α [-0-9.]+°, β [-0-9.]+°/.test(document.querySelector('#camera-angles').textContent), null, { timeout: 15000 });
+      await page.waitForSelector('#camera-cycle-legend li[data-part="image_processing"]', { timeout: 15000 });
+      assert.ok(Number(await page.$eval('#camera-cycle', (c) => c.dataset.total)) > 0, 'the doughnut has no total');
+      assert.match(await page.textContent('#camera-cycle-legend'), /acquisition [0-9.]+ ms/);
+      await page.$eval('#camera-card', (el) => el.scrollIntoView());
+      await shot(page, 'camera-1-overlay');
+    });
+
+    await t.test('the overlay toggle switches to the plain frame and back; frames keep coming', async () => {
+      let plain = page.waitForResponse((r) => r.url().endsWith('/api/camera/snapshot.jpg') && r.status() === 200);
+      await page.uncheck('#camera-overlay');
+      assert.equal((await plain).headers()['content-type'], 'image/jpeg');
+      await page.waitForFunction(() => document.querySelector('#camera-img').dataset.annotated === '0', null, { timeout: 15000 });
+      const before = Number(await page.$eval('#camera-img', (img) => img.dataset.frames));
+      await page.waitForFunction((n) => Number(document.querySelector('#camera-img').dataset.frames) > n + 2, before, { timeout: 15000 });
+      const annotated = page.waitForResponse((r) => r.url().endsWith('/api/camera/snapshot.jpg?annotate=1') && r.status() === 200);
+      await page.check('#camera-overlay');
+      await annotated;
+      await page.waitForFunction(() => document.querySelector('#camera-img').dataset.annotated === '1', null, { timeout: 15000 });
+    });
+
+    await t.test('the run controls offer encoder, vision and fused feedback', async () => {
+      const options = await page.$$eval('#run-feedback option', (os) => os.map((o) => o.value));
+      assert.deepEqual(options, ['encoder', 'vision', 'fused']);
+      assert.equal(await page.inputValue('#run-feedback'), 'encoder');
     });
   });
 });

@@ -40,12 +40,21 @@
 #include "armop/model/workspace.hpp"
 #include "armop/planner/path_geometry.hpp"
 #include "armop/planner/svg.hpp"
+#include "armop/server/camera_service.hpp"
 #include "armop/server/drawing_template.hpp"
 #include "armop/server/hardware_run.hpp"
 #include "armop/server/mcap_writer.hpp"
 #include "armop/server/planning.hpp"
 #include "armop/server/run_store.hpp"
 #include "armop/server/simulation.hpp"
+#include "feedback_switch.hpp"
+// The camera feedback of a run comes from make_vision_feedback (helper vloop's
+// server/vision_feedback.hpp). Where a checkout does not have it yet, camera feedback runs are
+// refused with the reason and everything else works.
+#if __has_include("armop/server/vision_feedback.hpp")
+#include "armop/server/vision_feedback.hpp"
+#define ARMOP_HAVE_VISION_FEEDBACK 1
+#endif
 
 namespace armop {
 namespace {
@@ -288,6 +297,12 @@ struct ActiveRun {
   /// nor allocates), read by the writer.
   std::atomic<std::int64_t> loop_start_ns{0};
   json settings;
+  /// Camera feedback (vision, fused): the synthetic camera and tracker behind the loop's backend
+  /// for this run. The loop switches to it at the start and back to the encoders before it
+  /// reports the end; afterwards the writer reads its statistics.
+  std::unique_ptr<control::JointCamera> camera;
+  std::unique_ptr<control::CameraFeedback> vision;
+  std::string camera_description;
 };
 
 std::int64_t wall_ns() {
@@ -370,6 +385,7 @@ struct Operator::Impl {
   json scene_doc;
 
   // The robot and its loop (loop thread only, after start).
+  std::unique_ptr<FeedbackSwitch> feedback_switch;  // the simulated backend: encoders or camera
   BackendParts backend;
   control::RobotBackend& robot;
   control::LoopClock& clock;
@@ -432,9 +448,17 @@ struct Operator::Impl {
     return static_cast<Mode>(static_cast<int>(snapshot.read()[StateSnapshot::MODE]));
   }
   std::unique_ptr<ActiveRun> prepare_run(const json& request);
+  void check_camera_feedback(const std::string& feedback) const;  // throws when not possible
+  // Builds the run's camera feedback (allocates: off the loop).
+  void attach_camera_feedback(ActiveRun& run, const std::string& feedback, double dt) const;
   control::RunMetrics metrics{1 << 16};  // writer thread
   // Live tool error of the active run (writer writes, status readers read).
   std::atomic<double> max_e_live{0.0}, last_e_live{0.0};
+
+  // The camera (its own thread; last, so that it stops before what its truth reader reads).
+  std::unique_ptr<CameraService> camera;
+  void open_camera();
+  json cycle_doc(const StateSnapshot::Values& v) const;
 };
 
 namespace {
@@ -504,14 +528,39 @@ Vec2 start_pose(const Scene& s) {
   return rest ? *rest : Vec2(0.5 * (s.robot.q_min + s.robot.q_max));
 }
 
-BackendParts make_operator_backend(const Scene& scene, const OperatorOptions& opts) {
+BackendParts make_operator_backend(const Scene& scene, const OperatorOptions& opts,
+                                   std::unique_ptr<FeedbackSwitch>& feedback_switch) {
   const hardware::BackendSpec spec =
       hardware::BackendSpec::parse(opts.backend == "simulated" ? "sim" : opts.backend);
   BackendOptions o;
   o.faults = parse_faults(spec, opts.faults);
   o.dt = scene.control.dt;
   o.start_pose = start_pose(scene);  // the emulated arm rests in its rest pose
-  return make_backend(scene, spec, o);
+  BackendParts b = make_backend(scene, spec, o);
+  if (b.sim) {
+    // The loop drives the plant through the switch, so that a run may close the loop through
+    // the camera; the wall clock advances whichever is active.
+    feedback_switch = std::make_unique<FeedbackSwitch>(*b.sim);
+    b.sim_clock = std::make_unique<control::WallClock>(*feedback_switch, o.dt);
+    b.robot = feedback_switch.get();
+    b.truth = feedback_switch.get();
+    b.clock = b.sim_clock.get();
+  }
+  return b;
+}
+
+json camera_stats_json(const control::CameraFeedbackStats& c) {
+  return json{{"frames", c.frames},
+              {"lost", c.lost},
+              {"held", c.held},
+              {"encoder_samples", c.encoder_samples},
+              {"last_lost_reason", c.last_lost_reason},
+              {"max_abs_deviation", vec2_json(c.max_abs_deviation)},
+              {"max_abs_camera_error", vec2_json(c.max_abs_camera_error)},
+              {"max_frame_age", c.max_frame_age},
+              {"offset", vec2_json(c.offset)},
+              {"offset_updates", c.offset_updates},
+              {"offset_rejected", c.offset_rejected}};
 }
 
 }  // namespace
@@ -520,7 +569,7 @@ Operator::Impl::Impl(const OperatorOptions& opts)
     : options(opts),
       scene(load_scene(opts.scene_path)),
       store(opts.data_dir),
-      backend(make_operator_backend(scene, opts)),
+      backend(make_operator_backend(scene, opts, feedback_switch)),
       robot(*backend.robot),
       clock(*backend.clock),
       runner(scene.robot, robot, backend.truth, clock, sink),
@@ -554,12 +603,51 @@ Operator::Impl::Impl(const OperatorOptions& opts)
     last_stop_reason = "run " + id + " was aborted: the server ended while it ran";
   }
   publish_snapshot(Mode::Holding);
+  open_camera();
   loop_thread = std::thread([this] { loop_main(); });
   writer_thread = std::thread([this] { writer_main(); });
   planner_thread = std::thread([this] { planner_main(); });
 }
 
 Operator::Impl::~Impl() = default;
+
+void Operator::Impl::open_camera() {
+  std::string spec = options.camera;
+  if (spec.empty()) spec = scene_camera_source(scene);
+  if (spec == "none") return;
+  CameraServiceOptions o;
+  o.spec = spec;
+  // The synthetic camera sees the arm as it really is: the plant's truth (encoder convention)
+  // plus the joint offsets the encoders cannot see, read from the loop's lock-free snapshot.
+  const Vec2 offsets = backend.truth != nullptr ? scene.plant.joint_offsets : Vec2::Zero();
+  camera = std::make_unique<CameraService>(scene, o, [this, offsets] {
+    const StateSnapshot::Values v = snapshot.read();
+    ArmTruth a;
+    a.t = v[StateSnapshot::T];
+    a.q = Vec2(v[StateSnapshot::QT1], v[StateSnapshot::QT2]) + offsets;
+    a.qd = Vec2(v[StateSnapshot::QD1], v[StateSnapshot::QD2]);
+    return a;
+  });
+}
+
+// The paper's Figure 9: what one sampling instance costs, by part. With the camera on its own
+// thread the parts overlap in time rather than add up; the shares say where the work goes.
+json Operator::Impl::cycle_doc(const StateSnapshot::Values& v) const {
+  const CameraService::CycleTimes c = camera ? camera->cycle_times() : CameraService::CycleTimes{};
+  const double controller = v[StateSnapshot::STEP], io = v[StateSnapshot::IO];
+  const double total = c.acquisition + c.processing + controller + io;
+  auto share = [total](double x) { return total > 0 ? x / total : 0.0; };
+  return json{{"acquisition", c.acquisition},
+              {"image_processing", c.processing},
+              {"controller", controller},
+              {"io", io},
+              {"total", total},
+              {"shares",
+               {{"acquisition", share(c.acquisition)},
+                {"image_processing", share(c.processing)},
+                {"controller", share(controller)},
+                {"io", share(io)}}}};
+}
 
 void Operator::Impl::publish_snapshot(Mode m) {
   StateSnapshot::Values v;
@@ -652,6 +740,7 @@ void Operator::Impl::loop_main() {
         } else {
           run = next;
           token = run->stop.get_token();
+          if (feedback_switch) feedback_switch->use(run->vision.get());
           if (run->dt != clock.period()) runner.retime(run->dt);
           runner.begin(run->program);
         }
@@ -684,6 +773,8 @@ void Operator::Impl::loop_main() {
     }
     if (run != nullptr && status != control::LoopStatus::Running) {
       const bool ok = status == control::LoopStatus::Completed;
+      const bool camera_run = feedback_switch && feedback_switch->camera_active();
+      if (feedback_switch) feedback_switch->use(nullptr);  // the encoders again, between runs
       if (clock.period() != scene.control.dt) runner.retime(scene.control.dt);
       if (ok && driver != nullptr && !driver->enabled()) {
         braked = true;  // the modules ended halted
@@ -691,7 +782,14 @@ void Operator::Impl::loop_main() {
         robot.safe_stop();
         braked = true;
       } else if (ok) {
-        hold.set_target(runner.last_measurement().q);
+        // After camera feedback the last measurement was the camera's (true angles): hold where
+        // the encoders see the arm, or the hold would move it by the joint offsets.
+        control::JointState js;
+        if (camera_run && robot.read_state(js) == control::RobotStatus::Ok) {
+          hold.set_target(js.q);
+        } else {
+          hold.set_target(runner.last_measurement().q);
+        }
       } else {
         braked = true;  // the runner brought the robot to a safe stop
         if (status == control::LoopStatus::Faulted) {
@@ -716,6 +814,7 @@ void Operator::Impl::loop_main() {
   // Shutdown: a moving robot is brought to a safe stop before the loop ends.
   if (run != nullptr) {
     robot.safe_stop();
+    if (feedback_switch) feedback_switch->use(nullptr);
     post_end(
         {run, control::LoopStatus::Stopped, "stopped: the server shut down", runner.run_samples()});
   }
@@ -778,8 +877,10 @@ void Operator::Impl::record_end(const RunEnd& end, std::vector<RunLogRow>& rows)
   const control::RunSummary summary = control::finish_summary(metrics, end.status, end.reason);
   std::string outcome = control::to_string(end.status);
   std::string reason = end.reason != nullptr ? end.reason : "";
+  json metrics = metrics_json(summary);
+  if (end.run->vision) metrics["camera"] = camera_stats_json(end.run->vision->stats());
   try {
-    store.finish_run(end.run->id, outcome, reason, metrics_json(summary).dump(), now_ms());
+    store.finish_run(end.run->id, outcome, reason, metrics.dump(), now_ms());
   } catch (const std::exception& e) {
     reason += std::string(reason.empty() ? "" : "; ") + "recording the end failed: " + e.what();
   }
@@ -787,7 +888,7 @@ void Operator::Impl::record_end(const RunEnd& end, std::vector<RunLogRow>& rows)
                           {"event", "ended"},
                           {"outcome", outcome},
                           {"stop_reason", reason},
-                          {"metrics", metrics_json(summary)}}
+                          {"metrics", metrics}}
                          .dump());
   std::lock_guard<std::mutex> lock(runs_mutex);
   if (!reason.empty()) last_stop_reason = reason;
@@ -1119,6 +1220,31 @@ void Operator::Impl::run_plan(const PlanJob& job) {
 
 // --- runs ----------------------------------------------------------------------------------------
 
+void Operator::Impl::check_camera_feedback(const std::string& feedback) const {
+  // The loop closes through pixels on the simulated plant only: the synthetic camera renders the
+  // plant's true state at each exposure inside the loop (control::CameraFeedback).
+  if (!backend.sim) {
+    bad_field("feedback", "feedback '" + feedback + "' needs the simulated backend (armop serve "
+                          "--backend sim); this server drives the " + backend.description);
+  }
+}
+
+void Operator::Impl::attach_camera_feedback(ActiveRun& run, const std::string& feedback,
+                                            double dt) const {
+#ifdef ARMOP_HAVE_VISION_FEEDBACK
+  VisionFeedback v =
+      make_vision_feedback(scene, *backend.sim, *control::parse_feedback_mode(feedback), dt);
+  run.camera = std::move(v.camera);
+  run.vision = std::move(v.backend);
+  run.camera_description = std::move(v.description);
+#else
+  (void)run;
+  (void)dt;
+  bad_field("feedback", "feedback '" + feedback + "' is not available in this build yet (the "
+                        "synthetic camera feedback for the loop has not landed); use encoder");
+#endif
+}
+
 std::unique_ptr<ActiveRun> Operator::Impl::prepare_run(const json& j) {
   only_keys(j, {"plan_id", "controller", "prediction", "feedback", "dt", "horizon"});
   const auto plan_id = string_field(j, "plan_id");
@@ -1147,11 +1273,15 @@ std::unique_ptr<ActiveRun> Operator::Impl::prepare_run(const json& j) {
       bad_field("prediction", "prediction must be frozen or varying");
     }
   }
+  std::string feedback = "encoder";
   if (auto f = string_field(j, "feedback")) {
-    if (*f != "encoder") {
-      bad_field("feedback", "feedback '" + *f + "' is not available in this build (encoder only)");
+    if (*f != "encoder" && *f != "vision" && *f != "fused") {
+      bad_field("feedback", "feedback must be encoder, vision or fused, got '" + *f + "'");
     }
+    feedback = *f;
   }
+  if (feedback != "encoder") check_camera_feedback(feedback);
+  choice.feedback = feedback;  // the controller's estimator takes the camera's noise
   if (auto dt = number_field(j, "dt")) {
     if (!(*dt > 0)) bad_field("dt", "dt must be > 0 s");
     choice.dt = *dt;
@@ -1201,14 +1331,19 @@ std::unique_ptr<ActiveRun> Operator::Impl::prepare_run(const json& j) {
         control::RunPhase::Approach, std::move(approach.trajectory), std::move(c.controller)));
   }
   BuiltController main = make_controller(scene, traj, choice);
+  if (feedback != "encoder") {
+    // Built here, off the loop: the camera's images and rings are allocated now.
+    attach_camera_feedback(*run, feedback, traj.dt);
+  }
   run->settings = json{{"controller", main.description},
                        {"kind", kind},
                        {"dt", traj.dt},
-                       {"feedback", "encoder"},
+                       {"feedback", feedback},
                        {"approach", !run->program.segments.empty()}};
   if (choice.prediction) run->settings["prediction"] = control::to_string(*choice.prediction);
   if (choice.horizon) run->settings["horizon"] = *choice.horizon;
   if (!main.warnings.empty()) run->settings["warnings"] = main.warnings;
+  if (run->vision) run->settings["camera"] = run->camera_description;
   run->program.segments.push_back(control::RunSegment::owning(
       control::RunPhase::Trajectory, std::move(traj), std::move(main.controller)));
   run->total_samples = run->program.total_samples();
@@ -1243,6 +1378,7 @@ json Operator::Impl::status_doc() const {
                      {"progress", std::min(1.0, k / total)},
                      {"elapsed", k * current->dt},
                      {"duration", current->duration},
+                     {"feedback", current->settings.value("feedback", "encoder")},
                      {"e_ee", last_e_live.load(std::memory_order_relaxed)},
                      {"max_e_ee", max_e_live.load(std::memory_order_relaxed)}};
     }
@@ -1263,6 +1399,7 @@ json Operator::Impl::status_doc() const {
                 {"step_time", v[StateSnapshot::STEP]},
                 {"step_time_max", v[StateSnapshot::MAX_STEP]}};
   loop_doc["io_time"] = v[StateSnapshot::IO];
+  loop_doc["cycle"] = cycle_doc(v);
   json faults = json::array();
   if (m == Mode::Fault) {
     if (idle_fault.load(std::memory_order_acquire)) {
@@ -1281,6 +1418,7 @@ json Operator::Impl::status_doc() const {
                 {"backend", backend.spec.hardware() ? backend.spec.text : "simulated"},
                 {"started_ms", started_ms}}},
               {"backend", backend_doc},
+              {"camera", camera ? camera->status() : json(nullptr)},
               {"robot", robot_doc},
               {"run", run_doc},
               {"loop", loop_doc},
@@ -1387,6 +1525,7 @@ void Operator::shutdown() {
   std::lock_guard<std::mutex> lock(s.shutdown_mutex);
   if (s.shut_down) return;
   s.shut_down = true;
+  if (s.camera) s.camera->stop();
   {
     std::lock_guard<std::mutex> plans_lock(s.plans_mutex);
     s.stopping.store(true);
@@ -1722,6 +1861,15 @@ void Operator::clear_fault() {
 
 json Operator::reset_module(int id) { return impl_->module_command(ModuleCommand::Kind::Reset, id); }
 json Operator::home_module(int id) { return impl_->module_command(ModuleCommand::Kind::Home, id); }
+
+std::optional<std::string> Operator::camera_snapshot(bool annotate) const {
+  if (!impl_->camera) {
+    throw Error(ErrorKind::NotFound, "camera",
+                "this server has no camera (start armop serve with --camera synthetic | "
+                "v4l2:DEV | aravis:NAME | file:GLOB, or give the scene a camera section)");
+  }
+  return impl_->camera->snapshot_jpeg(annotate);
+}
 
 std::string Operator::status_line() const {
   const json st = impl_->status_doc();

@@ -30,12 +30,14 @@ struct ServeArgs {
   int max_upload_mb = 16;
   std::string backend = "sim";
   std::vector<std::string> faults;
+  std::string camera;  // empty: the scene's camera.source
 };
 
 const FlagNames kServeFlags = {{"scene", "--scene"}, {"bind", "--bind"},
                                {"port", "--port"},   {"data_dir", "--data"},
                                {"data", "--data"},   {"max_upload_bytes", "--max-upload-mb"},
-                               {"backend", "--backend"}, {"fault", "--fault"}};
+                               {"backend", "--backend"}, {"fault", "--fault"},
+                               {"camera", "--camera"}};
 
 /// The host part of a URL for the bound address: brackets for IPv6; the wildcard addresses are
 /// not an address a browser can open, loopback is.
@@ -65,6 +67,7 @@ int run_serve(const ServeArgs& a) {
     op_options.data_dir = a.data;
     op_options.backend = a.backend;
     op_options.faults = a.faults;
+    op_options.camera = a.camera;
     Operator op(op_options);
 
     HttpOptions http_options;
@@ -84,6 +87,9 @@ int run_serve(const ServeArgs& a) {
                 a.bind.c_str(), port);
     std::printf("armop serve: backend %s\n",
                 op.status()["backend"]["description"].get<std::string>().c_str());
+    const nlohmann::json camera = op.status()["camera"];
+    std::printf("armop serve: camera %s\n",
+                camera.is_null() ? "none" : camera["description"].get<std::string>().c_str());
     std::fflush(stdout);
     if (!is_loopback_address(a.bind)) {
       std::fprintf(stderr,
@@ -141,6 +147,9 @@ void register_serve(CLI::App& app, CommandList& commands) {
       ->capture_default_str();
   sub->add_option("--fault", args->faults,
                   "emulated: inject a fault, e.g. following-error,module=2,after=20s (repeatable)");
+  sub->add_option("--camera", args->camera,
+                  "synthetic | v4l2:DEV | aravis:NAME | file:GLOB | gst:PIPELINE | none "
+                  "(default: the scene's camera.source; the calibration from the scene)");
   commands.add(sub, [args] { return run_serve(*args); });
 }
 

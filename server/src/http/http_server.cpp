@@ -310,6 +310,21 @@ void HttpServer::Impl::build_routes() {
                     {"endpoints", endpoint_list()}});
        }},
       {"GET", "/api/status", V, none, [this](Request& r) { send_json(r.res, 200, op.status()); }},
+      {"GET", "/api/camera/snapshot.jpg", V, none,
+       [this](Request& r) {
+         const std::string a = r.http.has_param("annotate") ? r.http.get_param_value("annotate") : "0";
+         if (a != "0" && a != "1") {
+           throw Error(ErrorKind::InvalidRequest, "annotate", "annotate must be 0 or 1");
+         }
+         std::optional<std::string> jpeg = op.camera_snapshot(a == "1");
+         if (!jpeg) {
+           r.res.set_header("Retry-After", "1");
+           send_error(r.res, 503, "unavailable", "the camera has not delivered a frame yet");
+           return;
+         }
+         r.res.status = 200;
+         r.res.set_content(std::move(*jpeg), "image/jpeg");
+       }},
       {"GET", "/api/events", V, none, [this](Request& r) { events(r); }},
       {"GET", "/api/scene", V, none,
        [this](Request& r) { send_json(r.res, 200, op.scene_json()); }},

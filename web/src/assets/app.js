@@ -5,6 +5,7 @@ import { $, h, showError, fmt, toast } from './dom.js';
 import { Workspace, COLORS } from './workspace.js';
 import { LivePlots, RunSamples } from './plots.js';
 import { History, fetchAllSamples } from './history.js';
+import { CameraPanel } from './camera.js';
 
 const VIEWER_TIP = 'Viewers can watch and stop; uploads, planning, starting and deleting need the operator link printed by armop serve';
 
@@ -87,6 +88,7 @@ async function start(token) {
   }
   applyScene(app.scene);
   app.history = new History(api, { isOperator });
+  app.camera = new CameraPanel(api);
   await refreshStatus();
   connectStream(token);
   setInterval(refreshStatus, 1000);
@@ -271,6 +273,7 @@ function applyStatus(s) {
   $('st-faults-wrap').dataset.level = faults.length ? 'error' : 'ok';
   $('clear-fault').hidden = !(faults.length && isOperator());
   renderBackend(s.backend, l);
+  if (app.camera) app.camera.update(s);
   updateControls();
 }
 
@@ -393,8 +396,20 @@ function showPaths() {
     paths.push({ points: detail.tool_path, color: COLORS.path, width: 3 });
   }
   ws.setPaths(paths);
+  ws.setClearance(previewUpload ? null : clearanceMarker(detail));
   ws.fit();
   ws.setPicks(app.mode === 'p2p' ? app.picks : { from: null, to: null });
+}
+
+/// The plan's closest approach to an obstacle as a workspace marker (summary.clearance), or null.
+function clearanceMarker(detail) {
+  const c = detail && detail.status === 'done' && detail.summary && detail.summary.clearance;
+  if (!c || !Array.isArray(c.arm_point) || !Array.isArray(c.obstacle_point)) return null;
+  return {
+    arm: c.arm_point.slice(0, 2),
+    obstacle: c.obstacle_point.slice(0, 2),
+    label: `min clearance ${fmt.mm(c.min, 1)} mm (${c.part}, '${c.obstacle}', t = ${fmt.secs(c.t)})`,
+  };
 }
 
 /// Makes a finished plan the current one (restored on load, or the plan of the run on screen);
@@ -604,6 +619,7 @@ const FIELD_INPUT = {
   elbow: 'plan-elbow', from: 'from-x', to: 'to-x', candidate: 'candidate-select',
   planner: 'plan-planner', auto: 'plan-auto',
   dt: 'run-dt', horizon: 'run-horizon', controller: 'run-controller', prediction: 'run-prediction',
+  feedback: 'run-feedback',
 };
 
 function markField(field) {
@@ -797,7 +813,7 @@ function updateRunFields() {
 
 $('start-btn').addEventListener('click', async () => {
   if (!app.plan || app.plan.status !== 'done') return;
-  const body = { plan_id: app.plan.id, controller: $('run-controller').value };
+  const body = { plan_id: app.plan.id, controller: $('run-controller').value, feedback: $('run-feedback').value };
   const dtMs = parseFloat($('run-dt').value);
   if (!(dtMs > 0)) {
     showError($('run-error'), 'The period dt must be a positive number of milliseconds.');

@@ -20,6 +20,7 @@ const COLORS = {
   obstacleFill: 'rgba(239,68,68,0.30)',
   obstacleEdge: 'rgba(248,113,113,0.85)',
   obstacleLabel: '#fca5a5',
+  clearance: '#facc15',
 };
 
 export class Workspace {
@@ -33,6 +34,7 @@ export class Workspace {
     this.paths = [];          // [{points, color, dashed, label}] desired paths (preview / plan)
     this.trace = [];          // actual tool trace of the run [[x, y], ...]
     this.picks = { from: null, to: null };
+    this.clearance = null;    // {arm: [x, y], obstacle: [x, y], label} the plan's closest approach
     this.onPick = onPick;
     this.onCursor = onCursor;
     this.dirty = true;
@@ -73,6 +75,7 @@ export class Workspace {
     this.dirty = true;
   }
   setPicks(picks) { this.picks = picks; this.dirty = true; }
+  setClearance(marker) { this.clearance = marker; this.dirty = true; }
 
   /// Where the elbow and the tool are for joint angles q (alpha, beta from the vertical). Used to
   /// draw the links; mirrors armop::model's forward kinematics (control/model/src/kinematics.cpp).
@@ -117,6 +120,9 @@ export class Workspace {
       ox: (this.cssW - scale * (x1 - x0)) / 2 - scale * x0,
       oy: (this.cssH + scale * (y1 - y0)) / 2 + scale * y0,
     };
+    // World metres to CSS pixels of the canvas (x' = ox + scale x, y' = oy - scale y): lets a
+    // test or a tool click a world point.
+    this.canvas.dataset.view = JSON.stringify(this.view);
   }
 
   toScreen([x, y]) { return [this.view.ox + this.view.scale * x, this.view.oy - this.view.scale * y]; }
@@ -173,6 +179,7 @@ export class Workspace {
     }
     this.drawObstacles();
     // Desired paths.
+    let drawnPoints = 0;
     for (const p of this.paths) {
       if (p.points.length < 2) continue;
       this.polyline(p.points, false);
@@ -187,7 +194,10 @@ export class Workspace {
       c.arc(sx, sy, 4.5, 0, 2 * Math.PI);
       c.fill();
       this.arrowHead(p.points, p.color || COLORS.path);
+      drawnPoints += p.points.length;
     }
+    this.canvas.dataset.pathPoints = String(drawnPoints);  // for tests and tools
+    this.drawClearance();
     // Actual trace.
     if (this.trace.length > 1) {
       this.polyline(this.trace, false);
@@ -229,6 +239,28 @@ export class Workspace {
       }
     }
     this.canvas.dataset.obstacles = drawn.join(',');  // what was drawn, for tests and tools
+  }
+
+  // Where the planned path comes closest to an obstacle: a ring on the arm's nearest point, a
+  // line to the obstacle's and the clearance as a label.
+  drawClearance() {
+    const m = this.clearance;
+    this.canvas.dataset.clearance = m ? m.label : '';
+    if (!m) return;
+    const c = this.ctx;
+    const a = this.toScreen(m.arm);
+    const o = this.toScreen(m.obstacle);
+    c.strokeStyle = COLORS.clearance;
+    c.fillStyle = COLORS.clearance;
+    c.lineWidth = 2;
+    c.beginPath(); c.moveTo(a[0], a[1]); c.lineTo(o[0], o[1]); c.stroke();
+    c.beginPath(); c.arc(a[0], a[1], 6, 0, 2 * Math.PI); c.stroke();
+    c.beginPath(); c.arc(o[0], o[1], 2.5, 0, 2 * Math.PI); c.fill();
+    c.font = '12px system-ui, sans-serif';
+    const left = a[0] > this.cssW - 160;
+    c.textAlign = left ? 'end' : 'start';
+    c.fillText(m.label, a[0] + (left ? -10 : 10), a[1] + 16);
+    c.textAlign = 'start';
   }
 
   arrowHead(points, color) {

@@ -13,6 +13,7 @@
 #include <cstdint>
 #include <memory>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -30,6 +31,10 @@ struct OperatorOptions {
   std::string backend = "simulated";
   /// emulated only: faults the in-process emulator injects (hardware::FaultSpec text).
   std::vector<std::string> faults;
+  /// The camera, as `armop serve --camera` takes it: synthetic | v4l2:DEV | aravis:NAME |
+  /// file:GLOB | gst:PIPELINE | none. Empty: the scene's camera.source when the scene has a
+  /// camera section, none otherwise.
+  std::string camera;
 };
 
 class Operator {
@@ -90,6 +95,10 @@ class Operator {
   /// Conflict while a run is active or when the module refuses.
   nlohmann::json reset_module(int id);
   nlohmann::json home_module(int id);
+
+  /// The camera's newest frame as JPEG (annotate: markers, measured skeleton and angles drawn).
+  /// NotFound when the server has no camera; nullopt before its first frame.
+  std::optional<std::string> camera_snapshot(bool annotate) const;
 
   /// One line for the terminal: robot state, run and progress, tracking error, loop timing,
   /// faults.

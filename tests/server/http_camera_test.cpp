@@ -1,0 +1,306 @@
+// The camera over HTTP (issue 12, server): `armop serve --camera synthetic` serves the newest
+// frame as a JPEG of the camera's size, with the markers and the measured skeleton drawn on
+// request; the status carries the camera block and the cycle's parts (the paper's Figure 9);
+// runs take "feedback". Each test starts the real `armop serve --port 0` on loopback.
+//
+// Waiting loops only keep a broken server from hanging the suite; no assertion depends on how
+// fast anything is.
+#include <gtest/gtest.h>
+#include <httplib.h>
+
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <nlohmann/json.hpp>
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "cli_runner.hpp"
+#include "http_client.hpp"
+#include "serve_process.hpp"
+
+namespace armop::test {
+namespace {
+
+using nlohmann::json;
+using namespace std::chrono_literals;
+
+httplib::Headers bearer(const std::string& token) { return {{"Authorization", "Bearer " + token}}; }
+json body_of(const httplib::Result& r) { return json::parse(r->body, nullptr, false); }
+
+cv::Mat decode(const std::string& bytes) {
+  const std::vector<unsigned char> buf(bytes.begin(), bytes.end());
+  return cv::imdecode(buf, cv::IMREAD_COLOR);
+}
+
+/// Pixels of annotate's green (markers measured, the skeleton), JPEG's ringing allowed for.
+int green_pixels(const cv::Mat& bgr) {
+  int n = 0;
+  for (int y = 0; y < bgr.rows; ++y) {
+    const auto* row = bgr.ptr<cv::Vec3b>(y);
+    for (int x = 0; x < bgr.cols; ++x) {
+      const cv::Vec3b p = row[x];
+      if (p[1] > 150 && p[1] - p[0] > 80 && p[1] - p[2] > 80) ++n;
+    }
+  }
+  return n;
+}
+
+class HttpCamera : public ::testing::Test {
+ protected:
+  void serve(const std::vector<std::string>& args) {
+    const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
+    dir_ = scratch_dir(std::string("http_camera_") + info->name());
+    server_ = std::make_unique<ServeProcess>(ARMOP_EXE, dir_ / "data", args);
+    op_ = bearer(server_->operator_token());
+    viewer_ = bearer(server_->viewer_token());
+  }
+  httplib::Client client() const { return loopback_client(server_->port()); }
+
+  /// GET the snapshot until the camera has delivered a frame (503 before).
+  httplib::Result snapshot(const std::string& query, const httplib::Headers& who) {
+    auto c = client();
+    for (int i = 0; i < 600; ++i) {
+      auto r = c.Get("/api/camera/snapshot.jpg" + query, who);
+      if (!r || r->status != 503) return r;
+      EXPECT_EQ(body_of(r).value("kind", ""), "unavailable") << r->body;
+      std::this_thread::sleep_for(100ms);
+    }
+    ADD_FAILURE() << "the camera delivered no frame";
+    return c.Get("/api/camera/snapshot.jpg" + query, who);
+  }
+  json status() {
+    auto r = client().Get("/api/status", op_);
+    return r && r->status == 200 ? body_of(r) : json();
+  }
+  /// Waits for a camera measurement that is ok; the status then.
+  json status_with_measurement() {
+    json st;
+    for (int i = 0; i < 600; ++i) {
+      st = status();
+      const json& cam = st["camera"];
+      if (cam.is_object() && cam["measurement"].is_object() && cam["measurement"]["ok"] == true)
+        return st;
+      std::this_thread::sleep_for(100ms);
+    }
+    ADD_FAILURE() << "no camera measurement: " << st.dump();
+    return st;
+  }
+  json wait_for_end(const std::string& id) {
+    json run;
+    for (int i = 0; i < 1200; ++i) {
+      auto r = client().Get("/api/runs/" + id, op_);
+      if (r && r->status == 200) run = body_of(r);
+      if (run.value("outcome", "running") != "running") return run;
+      std::this_thread::sleep_for(100ms);
+    }
+    ADD_FAILURE() << "run " << id << " did not end: " << run.dump();
+    return run;
+  }
+  std::string done_plan() {
+    auto c = client();
+    auto r = c.Post("/api/plans", op_, R"({"from":[0.6,0.2],"to":[0.0,1.0636],"duration":4})",
+                    "application/json");
+    EXPECT_TRUE(r && r->status == 202) << (r ? r->body : "no answer");
+    if (!r || r->status != 202) return "";
+    const std::string id = body_of(r).value("id", "");
+    for (int i = 0; i < 1200; ++i) {
+      auto g = c.Get("/api/plans/" + id, op_);
+      if (g && g->status == 200 && body_of(g).value("status", "") == "done") return id;
+      std::this_thread::sleep_for(100ms);
+    }
+    ADD_FAILURE() << "plan " << id << " did not finish";
+    return id;
+  }
+
+  std::filesystem::path dir_;
+  std::unique_ptr<ServeProcess> server_;
+  httplib::Headers op_, viewer_;
+};
+
+TEST_F(HttpCamera, SnapshotIsAJpegOfTheCameraSizeAndTheOverlayDrawsTheMarkers) {
+  serve({"--camera", "synthetic"});
+  const json st = status_with_measurement();
+  const json& cam = st["camera"];
+  ASSERT_TRUE(cam.is_object()) << st.dump();
+  EXPECT_EQ(cam["source"], "synthetic");
+  EXPECT_GT(cam["frames"].get<int>(), 0);
+  const int width = cam["width"].get<int>(), height = cam["height"].get<int>();
+  EXPECT_EQ(width, 1936);
+  EXPECT_EQ(height, 1216);
+
+  auto plain = snapshot("", viewer_);  // viewers may watch the camera
+  ASSERT_TRUE(plain);
+  ASSERT_EQ(plain->status, 200) << plain->body;
+  EXPECT_EQ(plain->get_header_value("Content-Type"), "image/jpeg");
+  EXPECT_EQ(plain->get_header_value("Cache-Control"), "no-store");
+  const cv::Mat image = decode(plain->body);
+  ASSERT_FALSE(image.empty()) << "not a decodable JPEG";
+  EXPECT_EQ(image.cols, width);
+  EXPECT_EQ(image.rows, height);
+
+  auto annotated = snapshot("?annotate=1", op_);
+  ASSERT_TRUE(annotated);
+  ASSERT_EQ(annotated->status, 200) << annotated->body;
+  const cv::Mat drawn = decode(annotated->body);
+  ASSERT_FALSE(drawn.empty());
+  EXPECT_EQ(drawn.cols, width);
+  EXPECT_EQ(drawn.rows, height);
+  // The measured markers and skeleton are drawn in green; the camera's own picture has none.
+  EXPECT_LT(green_pixels(image), 50);
+  EXPECT_GT(green_pixels(drawn), 500);
+
+  auto zero = snapshot("?annotate=0", op_);
+  ASSERT_TRUE(zero);
+  EXPECT_EQ(zero->status, 200);
+  auto bad = client().Get("/api/camera/snapshot.jpg?annotate=yes", op_);
+  ASSERT_TRUE(bad);
+  EXPECT_EQ(bad->status, 400);
+  EXPECT_EQ(body_of(bad).value("field", ""), "annotate");
+}
+
+TEST_F(HttpCamera, StatusCarriesTheMeasurementTheStageTimesAndTheCycleShares) {
+  serve({"--camera", "synthetic"});
+  const json st = status_with_measurement();
+  const json& m = st["camera"]["measurement"];
+  EXPECT_EQ(m["status"], "ok");
+  // The arm holds its rest pose; the camera measures the plant's true angles (the default scene
+  // has no joint offsets).
+  const json& q_true = st["robot"]["q_true"];
+  for (std::size_t j = 0; j < 2; ++j) {
+    EXPECT_NEAR(m["q"][j].get<double>(), q_true[j].get<double>(), 0.5 * M_PI / 180.0)
+        << "joint " << j + 1 << ": " << st.dump();
+  }
+  ASSERT_EQ(m["markers"].size(), 3u);
+  for (const json& marker : m["markers"]) {
+    EXPECT_TRUE(marker["found"].get<bool>());
+    EXPECT_TRUE(marker["pixel"].is_array());
+  }
+  const json& t = st["camera"]["times"];
+  for (const char* stage : {"acquire", "convert", "threshold", "morphology", "centroids", "pose",
+                            "acquisition", "processing"}) {
+    ASSERT_TRUE(t.contains(stage)) << stage;
+    EXPECT_GE(t[stage].get<double>(), 0.0) << stage;
+  }
+  EXPECT_GT(t["acquire"].get<double>(), 0.0);  // rendering a frame takes time
+  EXPECT_GT(st["camera"]["frame_rate"].get<double>(), 0.0);
+
+  const json& cycle = st["loop"]["cycle"];
+  ASSERT_TRUE(cycle.is_object()) << st.dump();
+  EXPECT_GT(cycle["acquisition"].get<double>(), 0.0);
+  double sum = 0.0;
+  for (const char* part : {"acquisition", "image_processing", "controller", "io"}) {
+    const double share = cycle["shares"][part].get<double>();
+    EXPECT_GE(share, 0.0);
+    EXPECT_LE(share, 1.0);
+    sum += share;
+  }
+  EXPECT_NEAR(sum, 1.0, 1e-9);
+}
+
+TEST_F(HttpCamera, TokenRulesAndNoCamera) {
+  serve({"--camera", "none"});
+  auto c = client();
+  auto anon = c.Get("/api/camera/snapshot.jpg");
+  ASSERT_TRUE(anon);
+  EXPECT_EQ(anon->status, 401);
+  auto wrong = c.Get("/api/camera/snapshot.jpg", bearer("not-a-token"));
+  ASSERT_TRUE(wrong);
+  EXPECT_EQ(wrong->status, 401);
+  auto none = c.Get("/api/camera/snapshot.jpg", viewer_);
+  ASSERT_TRUE(none);
+  EXPECT_EQ(none->status, 404);
+  EXPECT_EQ(body_of(none).value("kind", ""), "not_found");
+  EXPECT_EQ(body_of(none).value("field", ""), "camera");
+  EXPECT_EQ(none->get_header_value("Content-Type"), "application/json");
+  const json st = status();
+  EXPECT_TRUE(st.contains("camera") && st["camera"].is_null()) << st.dump();
+  // No camera: the cycle has no acquisition or image processing.
+  EXPECT_EQ(st["loop"]["cycle"]["acquisition"].get<double>(), 0.0);
+  EXPECT_EQ(st["loop"]["cycle"]["image_processing"].get<double>(), 0.0);
+}
+
+TEST_F(HttpCamera, AnUnknownCameraIsRefusedAtStart) {
+  const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
+  dir_ = scratch_dir(std::string("http_camera_") + info->name());
+  // Refused before anything listens: exit 2 (a bad request), the flag and the choices named.
+  const CliResult bad =
+      run_armop("serve --port 0 --data " + (dir_ / "data").string() + " --camera webcam", dir_);
+  EXPECT_EQ(bad.exit_code, 2) << bad.out << bad.err;
+  EXPECT_NE(bad.err.find("--camera"), std::string::npos) << bad.err;
+  EXPECT_NE(bad.err.find("synthetic"), std::string::npos) << bad.err;
+}
+
+TEST_F(HttpCamera, RunFeedbackIsValidated) {
+  serve({"--camera", "synthetic"});
+  const std::string plan = done_plan();
+  auto c = client();
+  auto bad = c.Post("/api/runs", op_, json{{"plan_id", plan}, {"feedback", "sonar"}}.dump(),
+                    "application/json");
+  ASSERT_TRUE(bad);
+  EXPECT_EQ(bad->status, 400) << bad->body;
+  EXPECT_EQ(body_of(bad).value("field", ""), "feedback");
+  auto typed = c.Post("/api/runs", op_, json{{"plan_id", plan}, {"feedback", 3}}.dump(),
+                      "application/json");
+  ASSERT_TRUE(typed);
+  EXPECT_EQ(typed->status, 400) << typed->body;
+  EXPECT_EQ(body_of(typed).value("field", ""), "feedback");
+
+  auto enc = c.Post("/api/runs", op_, json{{"plan_id", plan}, {"feedback", "encoder"}}.dump(),
+                    "application/json");
+  ASSERT_TRUE(enc);
+  ASSERT_EQ(enc->status, 201) << enc->body;
+  const std::string run = body_of(enc).value("id", "");
+  auto doc = c.Get("/api/runs/" + run, op_);
+  ASSERT_TRUE(doc);
+  EXPECT_EQ(body_of(doc)["settings"].value("feedback", ""), "encoder");
+  c.Post("/api/stop", op_, "", "application/json");
+  wait_for_end(run);
+}
+
+TEST_F(HttpCamera, RunsCloseTheLoopThroughTheCamera) {
+  serve({"--camera", "synthetic"});
+  const std::string plan = done_plan();
+  for (const char* feedback : {"vision", "fused"}) {
+    SCOPED_TRACE(feedback);
+    // At the scene's 20 ms (its MPC is tuned for it); a frame is rendered and measured in every
+    // sample.
+    auto r = client().Post("/api/runs", op_, json{{"plan_id", plan}, {"feedback", feedback}}.dump(),
+                           "application/json");
+    ASSERT_TRUE(r);
+    ASSERT_EQ(r->status, 201) << r->body;
+    const std::string id = body_of(r).value("id", "");
+    const json live = status();
+    if (live["run"].is_object()) {
+      EXPECT_EQ(live["run"]["feedback"], feedback) << live.dump();
+    }
+    const json ended = wait_for_end(id);
+    EXPECT_EQ(ended["settings"].value("feedback", ""), feedback) << ended.dump();
+    EXPECT_TRUE(ended["settings"].contains("camera")) << ended.dump();
+    EXPECT_EQ(ended.value("outcome", ""), "completed") << ended.dump();
+    const json& cam = ended["metrics"]["camera"];
+    ASSERT_TRUE(cam.is_object()) << ended.dump();
+    EXPECT_GT(cam["frames"].get<int>(), 0);
+    // The camera measured the arm: within a degree of the truth on every frame.
+    EXPECT_LT(cam["max_abs_camera_error"][0].get<double>(), M_PI / 180.0) << cam.dump();
+    EXPECT_LT(cam["max_abs_camera_error"][1].get<double>(), M_PI / 180.0) << cam.dump();
+    EXPECT_LT(ended["metrics"]["max_e_ee_true"].get<double>(), 0.1) << ended.dump();
+  }
+}
+
+TEST_F(HttpCamera, CameraFeedbackNeedsTheSimulatedBackend) {
+  serve({"--backend", "emulated", "--camera", "none"});
+  const std::string plan = done_plan();
+  auto r = client().Post("/api/runs", op_, json{{"plan_id", plan}, {"feedback", "vision"}}.dump(),
+                         "application/json");
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 400) << r->body;
+  EXPECT_EQ(body_of(r).value("field", ""), "feedback");
+  EXPECT_NE(body_of(r).value("error", "").find("simulated backend"), std::string::npos) << r->body;
+}
+
+}  // namespace
+}  // namespace armop::test
