@@ -271,6 +271,10 @@ TEST_F(HttpCamera, RunsCloseTheLoopThroughTheCamera) {
     auto r = client().Post("/api/runs", op_, json{{"plan_id", plan}, {"feedback", feedback}}.dump(),
                            "application/json");
     ASSERT_TRUE(r);
+    if (r->status == 400 && r->body.find("not available in this build") != std::string::npos) {
+      // A checkout without make_vision_feedback (server/vision_feedback.hpp) refuses with reason.
+      GTEST_SKIP() << r->body;
+    }
     ASSERT_EQ(r->status, 201) << r->body;
     const std::string id = body_of(r).value("id", "");
     const json live = status();
