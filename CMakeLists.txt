@@ -13,6 +13,18 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 
 option(ARMOP_BUILD_TESTS "Build the GoogleTest suites" ON)
 option(ARMOP_BUILD_BENCH "Build armop-bench (Google Benchmark)" ON)
+# libFuzzer targets (tests/fuzz/, run by tests/fuzz/run.sh): clang only, everything built with
+# coverage instrumentation and ASan+UBSan. Off, the ordinary build is unchanged (it still builds
+# the targets' replay tests).
+option(ARMOP_FUZZ "Build the libFuzzer targets of tests/fuzz (clang; ASan+UBSan)" OFF)
+if(ARMOP_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "ARMOP_FUZZ needs clang (-DCMAKE_CXX_COMPILER=clang++-14); see tests/fuzz/run.sh")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined
+                      -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
 
 # Every dependency comes from a Debian 12 package (install.sh installs them all).
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)

@@ -46,6 +46,13 @@ target_link_libraries(server_http_obstacles_test PRIVATE PkgConfig::HTTPLIB nloh
 target_link_libraries(server_http_camera_test PRIVATE PkgConfig::HTTPLIB nlohmann_json::nlohmann_json)
 # --- end server_http_camera_test ---
 
+# --- fuzz targets and their corpus replays (owner: harden) ---
+option(ARMOP_FUZZ_REPLAY "Build and register the fuzz corpora's replay tests (fuzz_replay_*)" OFF)
+if(ARMOP_FUZZ OR ARMOP_FUZZ_REPLAY)
+  add_subdirectory(fuzz)
+endif()
+# --- end fuzz ---
+
 add_test(NAME layering_check COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/layering_check.sh ${PROJECT_SOURCE_DIR})
 
 if(ARMOP_BUILD_BENCH)

@@ -60,6 +60,32 @@ TEST(SocketcandAscii, ReaderSplitsElementsAcrossReads) {
   EXPECT_EQ(r.next(), "ok");
 }
 
+TEST(SocketcandAscii, ErrorFrameIdsCarryOnlyTheErrorFlagAndClass) {
+  const auto bus_off = parse_socketcand_frame("20000040 1.5 00 00 00 00 00 00 00 00", true);
+  ASSERT_TRUE(bus_off);
+  EXPECT_TRUE(bus_off->is_error());
+  EXPECT_EQ(bus_off->id, 0x20000040U);
+  // The fuzzer's find: EFF and RTR flags beside the error flag made a frame that did not survive
+  // its own line format.
+  for (const char* bad : {"BBBBBBB0 1 07", "60000004 0", "A0000004 0"}) {
+    EXPECT_FALSE(parse_socketcand_frame(bad, false)) << bad;
+  }
+}
+
+TEST(SocketcandAscii, ReaderBoundsWhatAPeerThatNeverClosesAnElementSends) {
+  SocketcandReader r;
+  const std::string junk(1000, 'x');
+  r.feed("<", 1);
+  for (int i = 0; i < 100; ++i) {  // 100 kB inside one element
+    r.feed(junk.data(), junk.size());
+    EXPECT_FALSE(r.next());
+    EXPECT_LE(r.buffered(), SocketcandReader::kMaxBuffered);
+  }
+  const std::string whole = "<" + std::string(SocketcandReader::kMaxBuffered + 1, 'y') + "> < ok >";
+  r.feed(whole.data(), whole.size());
+  EXPECT_EQ(r.next(), "ok") << "the oversized element is dropped, the stream resumes after it";
+}
+
 RobotParams scene_model() {
   const ConfigNode root =
       ConfigNode::load_file(std::string(ARMOP_SOURCE_DIR) + "/scenes/powercube-2dof/scene.yaml");

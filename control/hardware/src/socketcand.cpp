@@ -96,6 +96,10 @@ std::optional<CanFrame> parse_socketcand_frame(std::string_view body, bool with_
   if (!hex_word(w[0], id)) return std::nullopt;
   if (w[0].size() > 3 || id > kCanSffMask) {
     if ((id & kCanErrFlag) != 0) {
+      // An error frame's id is the flag and the error class (linux/can/error.h), as written by
+      // socketcand and socketcand_frame_line: the EFF and RTR flags on it would be a frame no
+      // transport can carry (found by tests/fuzz/socketcand_fuzz).
+      if ((id & ~(kCanErrFlag | kCanEffMask)) != 0) return std::nullopt;
       f.id = id;
     } else {
       if (id > kCanEffMask) return std::nullopt;
@@ -128,21 +132,30 @@ std::optional<CanFrame> parse_socketcand_frame(std::string_view body, bool with_
 }
 
 std::optional<std::string> SocketcandReader::next() {
-  const std::size_t open = buf_.find('<');
-  if (open == std::string::npos) {
-    buf_.clear();
-    return std::nullopt;
+  while (true) {
+    const std::size_t open = buf_.find('<');
+    if (open == std::string::npos) {
+      buf_.clear();
+      return std::nullopt;
+    }
+    const std::size_t close = buf_.find('>', open);
+    if (close == std::string::npos) {
+      if (open > 0) buf_.erase(0, open);
+      // A peer that never closes its element must not grow the buffer without end: what it sent
+      // cannot be a frame; the stream picks up again at the next '<'.
+      if (buf_.size() > kMaxBuffered) buf_.clear();
+      return std::nullopt;
+    }
+    if (close - open > kMaxBuffered) {  // likewise an element no frame could be
+      buf_.erase(0, close + 1);
+      continue;
+    }
+    std::string body = buf_.substr(open + 1, close - open - 1);
+    buf_.erase(0, close + 1);
+    const std::size_t a = body.find_first_not_of(' ');
+    const std::size_t b = body.find_last_not_of(' ');
+    return a == std::string::npos ? std::string() : body.substr(a, b - a + 1);
   }
-  const std::size_t close = buf_.find('>', open);
-  if (close == std::string::npos) {
-    if (open > 0) buf_.erase(0, open);
-    return std::nullopt;
-  }
-  std::string body = buf_.substr(open + 1, close - open - 1);
-  buf_.erase(0, close + 1);
-  const std::size_t a = body.find_first_not_of(' ');
-  const std::size_t b = body.find_last_not_of(' ');
-  return a == std::string::npos ? std::string() : body.substr(a, b - a + 1);
 }
 
 // --- client ---

@@ -29,8 +29,12 @@ std::optional<CanFrame> parse_socketcand_frame(std::string_view body, bool with_
 /// Splits complete "< ... >" elements off the front of a byte stream.
 class SocketcandReader {
  public:
+  /// The longest element kept (a frame line is under 80 bytes; greetings and errors are short):
+  /// an element that grows beyond it is dropped, so a misbehaving peer cannot grow the buffer.
+  static constexpr std::size_t kMaxBuffered = 4096;
   void feed(const char* data, std::size_t n) { buf_.append(data, n); }
   /// The next element's body (between "< " and " >"), trimmed; nullopt when none is complete.
+  /// Once it returns nullopt, buffered() <= kMaxBuffered.
   std::optional<std::string> next();
   std::size_t buffered() const { return buf_.size(); }
 

@@ -130,7 +130,9 @@ class VirtualBus {
   std::uint64_t order_ = 0;
   double free_at_ = 0.0;  // when the wire falls idle [s]
   bool bus_off_ = false;
-  std::array<std::unique_ptr<Port>, kMaxPorts> ports_{};
+  // No `{}`: a default member initializer makes clang instantiate ~unique_ptr<Port> here, where
+  // Port is incomplete (unique_ptr starts out null anyway).
+  std::array<std::unique_ptr<Port>, kMaxPorts> ports_;
   int port_count_ = 0;
   std::array<BusNode*, kMaxNodes> nodes_{};
   int node_count_ = 0;

@@ -1,0 +1,34 @@
+# Fuzz targets (owner: harden). Each <name>_fuzz.cpp defines LLVMFuzzerTestOneInput for one input
+# path; corpus/<name>/ holds its seeds, regressions/<name>/ every input that once failed it.
+#  - ARMOP_FUZZ=ON (clang): <name>_fuzz, a libFuzzer executable (tests/fuzz/run.sh runs them).
+#  - ARMOP_FUZZ_REPLAY=ON (gcc): fuzz_replay_<name>, the same source under replay_main.cpp,
+#    registered with ctest as fuzz_replay_<name>, feeding it the corpus and the regressions. Off by
+#    default until every corpus has been replayed once (see /work/notes/report-harden.md).
+set(ARMOP_FUZZ_TARGETS
+  svg:armop_planner
+  scene:armop_app
+  mesh:armop_planner
+  socketcand:armop_hardware
+  powercube:armop_hardware
+  trajectory_csv:armop_model)
+
+foreach(entry IN LISTS ARMOP_FUZZ_TARGETS)
+  string(REPLACE ":" ";" parts ${entry})
+  list(GET parts 0 name)
+  list(GET parts 1 lib)
+  set(src ${CMAKE_CURRENT_SOURCE_DIR}/${name}_fuzz.cpp)
+  if(ARMOP_FUZZ)
+    set(target ${name}_fuzz)
+    add_executable(${target} ${src})
+    target_link_options(${target} PRIVATE -fsanitize=fuzzer)
+  else()
+    set(target fuzz_replay_${name})
+    add_executable(${target} ${src} ${CMAKE_CURRENT_SOURCE_DIR}/replay_main.cpp)
+    add_test(NAME ${target}
+      COMMAND ${target} ${CMAKE_CURRENT_SOURCE_DIR}/corpus/${name}
+                        ${CMAKE_CURRENT_SOURCE_DIR}/regressions/${name})
+    set_tests_properties(${target} PROPERTIES TIMEOUT 300)
+  endif()
+  target_link_libraries(${target} PRIVATE ${lib} armop_warnings)
+  target_compile_definitions(${target} PRIVATE ARMOP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+endforeach()
