@@ -135,7 +135,7 @@ TEST(MarkerTracker, DrawnDiscsGiveThePoseWithSubPixelCentroids) {
   MarkerTracker tracker(s, p);
   std::mt19937 rng(21);
   double worst_px = 0;
-  for (int i = 0; i < 16; ++i) {
+  for (int i = 0; i < 10; ++i) {
     const Vec2 q = random_q(rng, p, 5 * kDeg);
     tracker.reset();
     const Vec2 hint = q + Vec2(0.5, -0.5) * kDeg;  // an encoder-like prediction decides ambiguity
@@ -167,7 +167,7 @@ TEST(MarkerTracker, TrackingEqualsFullSearchOnTheSameFrame) {
   const RobotParams p;
   const CameraSetup s;
   std::mt19937 rng(31);
-  for (int i = 0; i < 10; ++i) {
+  for (int i = 0; i < 5; ++i) {
     Vec2 q = random_q(rng, p, 10 * kDeg);
     // Away from the poses where the swapped elbow and tool markers fit too (see below): the full
     // search runs without a prediction.

@@ -17,6 +17,7 @@ void register_commands(CLI::App& app, CommandList& commands) {
   register_sweep(app, commands);
   register_run(app, commands);
   register_emulate(app, commands);
+  register_measure(app, commands);
 }
 
 int run_reporting_failures(const char* command, const FlagNames& flags,
