@@ -47,7 +47,7 @@ target_link_libraries(server_http_camera_test PRIVATE PkgConfig::HTTPLIB nlohman
 # --- end server_http_camera_test ---
 
 # --- fuzz targets and their corpus replays (owner: harden) ---
-option(ARMOP_FUZZ_REPLAY "Build and register the fuzz corpora's replay tests (fuzz_replay_*)" OFF)
+option(ARMOP_FUZZ_REPLAY "Build and register the fuzz corpora's replay tests (fuzz_replay_*)" ON)
 if(ARMOP_FUZZ OR ARMOP_FUZZ_REPLAY)
   add_subdirectory(fuzz)
 endif()

@@ -1,9 +1,9 @@
 # Fuzz targets (owner: harden). Each <name>_fuzz.cpp defines LLVMFuzzerTestOneInput for one input
 # path; corpus/<name>/ holds its seeds, regressions/<name>/ every input that once failed it.
 #  - ARMOP_FUZZ=ON (clang): <name>_fuzz, a libFuzzer executable (tests/fuzz/run.sh runs them).
-#  - ARMOP_FUZZ_REPLAY=ON (gcc): fuzz_replay_<name>, the same source under replay_main.cpp,
-#    registered with ctest as fuzz_replay_<name>, feeding it the corpus and the regressions. Off by
-#    default until every corpus has been replayed once (see /work/notes/report-harden.md).
+#  - ARMOP_FUZZ_REPLAY=ON (default, gcc): fuzz_replay_<name>, the same source under
+#    replay_main.cpp, registered with ctest, feeding it the corpus and the regressions. `scene` is
+#    left out of the replays until its corpus has been replayed once (it links all of armop_app).
 set(ARMOP_FUZZ_TARGETS
   svg:armop_planner
   scene:armop_app
@@ -21,6 +21,8 @@ foreach(entry IN LISTS ARMOP_FUZZ_TARGETS)
     set(target ${name}_fuzz)
     add_executable(${target} ${src})
     target_link_options(${target} PRIVATE -fsanitize=fuzzer)
+  elseif(name STREQUAL "scene")
+    continue()
   else()
     set(target fuzz_replay_${name})
     add_executable(${target} ${src} ${CMAKE_CURRENT_SOURCE_DIR}/replay_main.cpp)
