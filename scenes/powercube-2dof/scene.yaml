@@ -87,10 +87,27 @@ control:
 server:
   idle: hold
 
-# A camera looking at the arm's plane (optional; this scene has none). `armop template --snapshot`
-# needs its plane homography to rectify a snapshot onto the plane; intrinsics and distortion come
-# with the vision module.
-# camera:
-#   # 3x3, row-major: image pixel (u, v, 1) -> world metres (x, y, 1) in the arm's plane, up to
-#   # scale. Pixels as OpenCV counts them: the centre of the top-left pixel is (0, 0).
-#   plane_homography: [0.001, 0.0, -0.64, 0.0, -0.001, 1.2, 0.0, 0.0, 1.0]
+# The camera looking at the arm's plane (paper Section 2.2; vision/camera_setup.hpp). Without
+# `calibration:` it is the synthetic default: 1936x1216, 8 mm lens, 2 m in front of the arm, mild
+# barrel distortion. A real camera: `armop calibrate ... --out camera.yaml`, then
+# `calibration: camera.yaml` (relative to this file), whose plane homography `armop template
+# --snapshot` uses. Alternatively `plane_homography: [9 numbers]` (row-major, image pixel
+# (u, v, 1) -> world metres (x, y, 1) in the arm's plane, OpenCV pixels) without a calibration.
+camera:
+  source: synthetic          # synthetic | v4l2:DEV | aravis:NAME | file:GLOB | gst:PIPELINE
+  on_lost: hold              # a lost or ambiguous marker: hold | encoders | stop
+  markers:                   # orange circles, 4 cm (paper Section 5.1)
+    diameter: 0.04           # [m]
+    plane_offset: 0.06       # marker plane in front of the joint plane [m]
+    offsets:                 # marker - joint centre, (along, across) the carrying link [m]
+      shoulder: [0.0, 0.0]
+      elbow: [0.0, 0.0]
+      tool: [0.0, 0.0]
+  synthetic:                 # the simulated camera's imperfections
+    noise_std: 2.0           # sensor noise [grey levels]
+    exposure: 0.002          # [s]
+    exposure_jitter: 0.1     # relative brightness std
+    latency: 0.005           # middle of exposure to frame available [s]
+    frame_rate: 166          # [1/s] (IDS UI-3060CP)
+    motion_blur: true
+    seed: 1

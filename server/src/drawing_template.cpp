@@ -205,6 +205,14 @@ void snapshot_layer(SvgWriter& w, const Scene& scene, const TemplateRequest& req
   } catch (const vision::ImageError& e) {
     throw Error(ErrorKind::InvalidInput, "snapshot", request.snapshot_name + ": " + e.what());
   }
+  // A calibration's homography is for undistorted pixels.
+  if (!scene.camera->setup.calibration_file.empty()) {
+    try {
+      camera = vision::undistort_image(camera, scene.camera->setup.model.intrinsics);
+    } catch (const vision::ImageError& e) {
+      throw Error(ErrorKind::InvalidInput, "snapshot", request.snapshot_name + ": " + e.what());
+    }
+  }
   const vision::RgbaImage plane = vision::rectify_to_plane(camera, *scene.camera->plane_homography,
                                                            rect, request.snapshot_resolution);
   const std::string png = vision::encode_png(plane);

@@ -1,7 +1,7 @@
 #include "armop/server/scene.hpp"
 
-#include <Eigen/LU>
 #include <cmath>
+#include <filesystem>
 
 #include "armop/hardware/hardware_config.hpp"
 #include "armop/model/config_reader.hpp"
@@ -37,21 +37,12 @@ PlanningSettings load_planning(const ConfigNode& n) {
   return p;
 }
 
-CameraSettings load_camera(const ConfigNode& n) {
-  n.expect_only({"plane_homography"});
+CameraSettings load_camera(const ConfigNode& n, const std::string& scene_path) {
   CameraSettings c;
-  if (n.has("plane_homography")) {
-    const std::vector<double> h = n.numbers("plane_homography", 9);
-    const Eigen::Matrix3d H =
-        Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(h.data());
-    // Scale-free test: a homography is only defined up to scale, so compare det with |H|^3.
-    const double norm = H.norm();
-    if (!(std::abs(H.determinant()) > 1e-12 * norm * norm * norm)) {
-      n.fail("plane_homography",
-             "expected an invertible 3x3 matrix (row-major), got a singular one");
-    }
-    c.plane_homography = H;
-  }
+  const std::string dir =
+      scene_path.empty() ? "" : std::filesystem::path(scene_path).parent_path().string();
+  c.setup = vision::load_camera_setup(n, dir);
+  c.plane_homography = c.setup.plane_homography;
   return c;
 }
 
@@ -101,7 +92,7 @@ Scene from_root(const ConfigNode& root, std::string path) {
   if (auto d = root.optional_child("drawing")) s.drawing = load_drawing(*d);
   if (auto p = root.optional_child("planning")) s.planning = load_planning(*p);
   if (auto c = root.optional_child("control")) s.control = load_control(*c);
-  if (auto c = root.optional_child("camera")) s.camera = load_camera(*c);
+  if (auto c = root.optional_child("camera")) s.camera = load_camera(*c, s.path);
   if (auto v = root.optional_child("server")) s.server = load_server(*v);
   if (auto h = root.optional_child("hardware")) s.hardware = hardware::load_hardware_config(*h);
   if (auto v = root.optional_child("safe_stop")) s.safe_stop = load_safe_stop(*v);

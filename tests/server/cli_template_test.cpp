@@ -10,6 +10,7 @@
 #include "armop/planner/svg.hpp"
 #include "armop/vision/plane_rectification.hpp"
 #include "cli_runner.hpp"
+#include "scene_text.hpp"
 
 namespace armop {
 namespace {
@@ -28,7 +29,7 @@ void write(const fs::path& path, const std::string& text) {
 // pixel centre at world (-0.3, 0.9) m.
 fs::path scene_with_camera(const fs::path& dir) {
   const fs::path scene = dir / "scene.yaml";
-  write(scene, test::slurp(kScenePath) +
+  write(scene, test::without_section(test::slurp(kScenePath), "camera") +
                    "camera:\n  plane_homography: [0.001, 0, -0.3, 0, -0.001, 0.9, 0, 0, 1]\n");
   return scene;
 }
@@ -114,7 +115,7 @@ TEST(CliTemplate, FailuresExitWithOneLineAndWriteNoFile) {
   EXPECT_NE(missing.err.find("nothing.png"), std::string::npos) << missing.err;
   EXPECT_FALSE(fs::exists(out));
 
-  write(dir / "bad.yaml", test::slurp(kScenePath) + "camera:\n  plane_homography: [1, 0, 0]\n");
+  write(dir / "bad.yaml", test::without_section(test::slurp(kScenePath), "camera") + "camera:\n  plane_homography: [1, 0, 0]\n");
   const auto bad_scene =
       run_armop("template --scene " + (dir / "bad.yaml").string() + " --out " + out, dir);
   EXPECT_EQ(bad_scene.exit_code, 1);

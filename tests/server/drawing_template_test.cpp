@@ -18,14 +18,17 @@
 #include "armop/server/files.hpp"
 #include "armop/server/planning.hpp"
 #include "armop/vision/plane_rectification.hpp"
+#include "scene_text.hpp"
 
 namespace armop {
 namespace {
 
 constexpr double kDeg = RobotParams::kDegToRad;
 
+// Without its camera section: these tests give the scene cameras of their own.
 std::string default_scene_text() {
-  return read_file(ARMOP_SOURCE_DIR "/scenes/powercube-2dof/scene.yaml");
+  return test::without_section(read_file(ARMOP_SOURCE_DIR "/scenes/powercube-2dof/scene.yaml"),
+                               "camera");
 }
 
 Scene default_scene() { return parse_scene(default_scene_text(), "scene.yaml"); }

@@ -12,6 +12,7 @@
 
 #include "armop/model/kinematics.hpp"
 #include "armop/vision/camera_setup.hpp"
+#include "armop/vision/plane_rectification.hpp"
 
 namespace armop::vision {
 namespace {
@@ -117,6 +118,38 @@ TEST(CameraModel, DefaultCameraSeesEveryMarkerOverTheWholeWorkspace) {
     }
   }
   EXPECT_GT(min_margin, 20.0) << "closest marker rim to the image border [px]";
+}
+
+// A bright dot drawn at a distorted pixel lands, after undistort_image, where undistort_pixel
+// (our own inverse, checked against OpenCV above) puts it.
+TEST(CameraModel, UndistortImageMovesPixelsWhereUndistortPixelSays) {
+  const CameraModel m = default_camera_model();
+  const int w = m.intrinsics.width, h = m.intrinsics.height;
+  for (const Vec2& px : {Vec2(120.0, 100.0), Vec2(1800.0, 1100.0), Vec2(968.0, 608.0)}) {
+    RgbaImage img{w, h, std::vector<std::uint8_t>(4 * static_cast<std::size_t>(w) * h, 0)};
+    for (int y = -2; y <= 2; ++y) {
+      for (int x = -2; x <= 2; ++x) {
+        const std::size_t at = static_cast<std::size_t>((static_cast<int>(px.y()) + y) * w +
+                                                        static_cast<int>(px.x()) + x);
+        std::uint8_t* p = img.rgba.data() + 4 * at;
+        p[0] = p[1] = p[2] = p[3] = 255;
+      }
+    }
+    const RgbaImage out = undistort_image(img, m.intrinsics);
+    double sx = 0, sy = 0, sw = 0;
+    for (int y = 0; y < h; ++y) {
+      for (int x = 0; x < w; ++x) {
+        const double v = out.pixel(x, y)[0];
+        sx += v * x;
+        sy += v * y;
+        sw += v;
+      }
+    }
+    ASSERT_GT(sw, 0);
+    EXPECT_LT((Vec2(sx / sw, sy / sw) - m.undistort_pixel(px)).norm(), 0.3) << px.transpose();
+  }
+  RgbaImage small{64, 48, std::vector<std::uint8_t>(64 * 48 * 4, 0)};
+  EXPECT_THROW((void)undistort_image(small, m.intrinsics), ImageError);
 }
 
 TEST(MarkerPositions, ZeroOffsetsAreTheJointCentresOnTheMarkerPlane) {

@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <opencv2/calib3d.hpp>
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -147,6 +148,25 @@ std::string encode_png(const RgbaImage& image) {
     throw ImageError("PNG encoding failed (" + std::string(e.what()) + ")");
   }
   return std::string(bytes.begin(), bytes.end());
+}
+
+RgbaImage undistort_image(const RgbaImage& camera, const Intrinsics& k) {
+  check_size(camera, "undistort_image");
+  if (camera.width != k.width || camera.height != k.height) {
+    throw ImageError("the image is " + std::to_string(camera.width) + " x " +
+                     std::to_string(camera.height) + " pixels, the camera calibration is for " +
+                     std::to_string(k.width) + " x " + std::to_string(k.height));
+  }
+  cv::Mat K = (cv::Mat_<double>(3, 3) << k.fx, 0, k.cx, 0, k.fy, k.cy, 0, 0, 1);
+  cv::Mat d(1, 5, CV_64F);
+  for (int i = 0; i < 5; ++i) d.at<double>(i) = k.distortion[static_cast<std::size_t>(i)];
+  RgbaImage out;
+  out.width = camera.width;
+  out.height = camera.height;
+  out.rgba.assign(camera.rgba.size(), 0);
+  cv::Mat dst = view(out);
+  cv::undistort(view(camera), dst, K, d, K);
+  return out;
 }
 
 RgbaImage rectify_to_plane(const RgbaImage& camera, const Eigen::Matrix3d& world_from_pixel,

@@ -14,6 +14,7 @@
 #include "armop/hardware/hardware_config.hpp"
 #include "armop/model/robot_params.hpp"
 #include "armop/planner/collision.hpp"
+#include "armop/vision/camera_setup.hpp"
 
 namespace armop {
 
@@ -40,12 +41,14 @@ struct ControlSettings {
   control::MpcConfig mpc;  ///< the MPC keys live directly in `control:` (dt is shared)
 };
 
-/// A camera looking at the arm's plane (scene section `camera:`). Intrinsics and distortion come
-/// with the vision issue; each field is optional so that a scene states only what it has.
+/// A camera looking at the arm's plane (scene section `camera:`, read by
+/// vision::load_camera_setup: calibration, markers, synthetic camera, source, on_lost).
 struct CameraSettings {
   /// Maps image pixel (u, v, 1) to world metres (x, y, 1) in the arm's plane, up to scale; pixel
-  /// coordinates as in OpenCV (the centre of the top-left pixel is (0, 0)). Non-singular.
+  /// coordinates as in OpenCV (the centre of the top-left pixel is (0, 0)). Non-singular. The
+  /// scene's `plane_homography`, or the calibration file's (then for undistorted pixels).
   std::optional<Eigen::Matrix3d> plane_homography;
+  vision::CameraSetup setup;  ///< the whole section (setup.plane_homography == plane_homography)
 };
 
 /// How `armop serve` keeps the robot between runs (scene section `server:`).

@@ -10,6 +10,8 @@
 #include <string_view>
 #include <vector>
 
+#include "armop/vision/camera_model.hpp"
+
 namespace armop::vision {
 
 /// An image that cannot be decoded or encoded.
@@ -44,6 +46,11 @@ inline constexpr std::int64_t kMaxImagePixels = 64'000'000;
 /// PNG bytes of `image`. Throws std::invalid_argument if rgba.size() does not match the size,
 /// ImageError if encoding fails.
 [[nodiscard]] std::string encode_png(const RgbaImage& image);
+
+/// `camera` with the lens distortion of `intrinsics` removed, on the same pixel grid (the ideal
+/// pinhole image with the same camera matrix): what a calibration's plane homography expects.
+/// Throws ImageError if the image is not the calibration's size.
+[[nodiscard]] RgbaImage undistort_image(const RgbaImage& camera, const Intrinsics& intrinsics);
 
 /// Resamples `camera` onto the axis-aligned rectangle `world_rect` [m] of the arm's plane at
 /// `pixels_per_metre`. `world_from_pixel` maps image pixel (u, v, 1) to world (x, y, 1) up to
