@@ -18,6 +18,7 @@ void register_commands(CLI::App& app, CommandList& commands) {
   register_run(app, commands);
   register_emulate(app, commands);
   register_measure(app, commands);
+  register_calibrate(app, commands);
 }
 
 int run_reporting_failures(const char* command, const FlagNames& flags,

@@ -46,6 +46,7 @@ void register_serve(CLI::App& app, CommandList& commands);
 void register_run(CLI::App& app, CommandList& commands);
 void register_emulate(CLI::App& app, CommandList& commands);
 void register_measure(CLI::App& app, CommandList& commands);
+void register_calibrate(CLI::App& app, CommandList& commands);
 
 /// One command's translation of library field names (armop::Error::field, e.g. "duration") to
 /// its flags ("--duration"). Fields without an entry are shown without a flag.
