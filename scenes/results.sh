@@ -81,3 +81,37 @@ run "mpc-frozen (paper)" "$scene/scene.yaml" "$work/s2.csv" --paper --prediction
 run "mpc-varying (paper weights)" "$scene/scene.yaml" "$work/s2.csv" --paper --prediction varying --ideal-plant
 run "armop default before issue 8" "$legacy20" "$work/s2.csv" --ideal-plant
 run "armop default" "$scene/scene.yaml" "$work/s2.csv" --ideal-plant
+
+# Vision feedback (issue 12): the loop closed through the synthetic camera's pixels (vision), or
+# encoders corrected by the camera (fused). Ground truth = the plant's link angles.
+plant_offsets() {  # plant_offsets <base scene> <deg>: the base with joint offsets on both joints
+  local out="$work/offsets-$2-$(basename "$1")"
+  { echo "extends: $1"; echo "name: offsets"; echo "plant:"; echo "  joint_offsets_deg: [$2, $2]"; } > "$out"
+  echo "$out"
+}
+vrun() {  # vrun <label> <scene> <traj> <flags...>
+  local label=$1 sc=$2 traj=$3; shift 3
+  local out
+  if out=$("$armop" simulate --scene "$sc" --traj "$traj" "$@" --out "$work/log.csv" 2>&1); then :; fi
+  local err truth dev
+  err=$(echo "$out" | sed -n 's/.*max \([0-9.]*\) mm, RMS \([0-9.]*\) mm.*/\1 \/ \2/p' | head -1)
+  truth=$(echo "$out" | sed -n 's/.*true tool error.*: max \([0-9.]*\) mm, RMS \([0-9.]*\) mm.*/\1 \/ \2/p')
+  dev=$(echo "$out" | sed -n 's/.*max |dalpha| \([0-9.]*\) deg, |dbeta| \([0-9.]*\) deg.*/\1 \/ \2/p')
+  printf '| %s | %s | %s | %s |\n' "$label" "${err:-failed}" "${truth:-failed}" "${dev:--}"
+}
+vtable() {  # vtable <title> <scene> <traj> <predictions...>
+  local title=$1 sc=$2 traj=$3; shift 3
+  echo
+  echo "**$title**"
+  echo
+  echo "| feedback, prediction | measured max / RMS [mm] | true max / RMS [mm] | eq. 35 max dalpha / dbeta [deg] |"
+  echo "|---|---|---|---|"
+  for pred in "$@"; do
+    for fb in encoder vision fused; do vrun "$fb, $pred" "$sc" "$traj" --feedback "$fb" --prediction "$pred"; done
+  done
+}
+echo
+echo "Vision feedback, scenario 2, default controller (armop simulate --feedback):"
+vtable "Scenario 2 at 200 ms (scene-200ms.yaml)" "$scene/scene-200ms.yaml" "$work/s2.csv" frozen varying
+vtable "Scenario 2 at 20 ms" "$scene/scene.yaml" "$work/s2.csv" frozen varying
+vtable "Scenario 2 at 20 ms, joint offsets 0.2 deg" "$(plant_offsets "$scene/scene.yaml" 0.2)" "$work/s2.csv" varying

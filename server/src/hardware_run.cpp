@@ -135,6 +135,7 @@ RunResult run_on_backend(const Scene& scene, const Trajectory& planned, const Ru
     throw Error(ErrorKind::InvalidRequest, "virtual_time",
                 "simulated time needs an in-process plant (sim or emulated), not " + req.backend);
   }
+  feedback_mode(req, false);  // camera feedback: armop simulate only, for now
   std::vector<hardware::FaultSpec> faults = parse_faults(spec, req.faults);
   const Trajectory traj = trajectory_for_run(scene, planned, req);
   BuiltController main = make_controller(scene, traj, req);

@@ -1,11 +1,14 @@
 #include "armop/server/simulation.hpp"
 
+#include <algorithm>
 #include <atomic>
+#include <cmath>
 #include <chrono>
 #include <cstdio>
 #include <fstream>
 #include <memory>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <stdexcept>
 #include <thread>
 
@@ -13,6 +16,8 @@
 #include "armop/control/loop.hpp"
 #include "armop/control/spsc_ring.hpp"
 #include "armop/model/error.hpp"
+#include "armop/model/kinematics.hpp"
+#include "armop/server/vision_feedback.hpp"
 
 namespace armop {
 namespace {
@@ -106,6 +111,22 @@ class WaitingRingSink final : public control::SampleSink {
   control::SpscRing<control::RunLogRow>& ring_;
 };
 
+// Eq. 33 on the plant's true link angles (the log's truth is in encoder convention: add the
+// joint offsets back), over the trajectory phase as the summary's other figures.
+void link_tool_error(const RobotParams& model, SimulationResult& r) {
+  double sum = 0.0;
+  std::size_t n = 0;
+  r.max_e_ee_link = 0.0;
+  for (const control::RunLogRow& row : r.log) {
+    if (row.phase != control::RunPhase::Trajectory) continue;
+    const double e = (end_effector(model, row.q_true + r.joint_offsets) - end_effector(model, row.q_des)).norm();
+    r.max_e_ee_link = std::max(r.max_e_ee_link, e);
+    sum += e * e;
+    ++n;
+  }
+  r.rms_e_ee_link = n > 0 ? std::sqrt(sum / static_cast<double>(n)) : 0.0;
+}
+
 }  // namespace
 
 std::string qp_to_json(const control::CondensedQp& qp) {
@@ -125,13 +146,22 @@ std::string qp_to_json(const control::CondensedQp& qp) {
   return j.dump();
 }
 
-void validate_controller_choice(const ControllerChoice& req, const std::string& kind) {
-  if (req.feedback != "encoder") {
+control::FeedbackMode feedback_mode(const ControllerChoice& req, bool camera) {
+  const std::optional<control::FeedbackMode> mode = control::parse_feedback_mode(req.feedback);
+  if (!mode) {
+    throw Error(ErrorKind::InvalidRequest, "feedback",
+                "feedback must be encoder, vision or fused, got '" + req.feedback + "'");
+  }
+  if (*mode != control::FeedbackMode::Encoder && !camera) {
     throw Error(ErrorKind::InvalidRequest, "feedback",
                 "feedback '" + req.feedback +
-                    "' is not available in this build: only encoder feedback (camera feedback "
-                    "arrives with the vision module)");
+                    "' needs a camera: it runs on the simulated plant (armop simulate); this run "
+                    "uses the encoders");
   }
+  return *mode;
+}
+
+void validate_controller_choice(const ControllerChoice& req, const std::string& kind) {
   if (kind != "mpc" && kind != "ff" && kind != "pid") {
     throw Error(ErrorKind::InvalidRequest, "controller",
                 "the controller must be mpc, ff or pid, got '" + kind + "'");
@@ -188,6 +218,11 @@ BuiltController make_controller(const Scene& scene, const Trajectory& traj,
   if (req.prediction) cfg.prediction = *req.prediction;
   if (req.horizon) cfg.horizon = *req.horizon;
   if (req.printed_cost_indexing) cfg.printed_cost_indexing = *req.printed_cost_indexing;
+  // The camera's angles are noisier than an encoder's and its velocities derived: the estimator
+  // takes the velocity from the model instead (control/camera_feedback.hpp).
+  if (control::parse_feedback_mode(req.feedback) == control::FeedbackMode::Vision) {
+    cfg.estimator = control::camera_estimator(cfg.estimator);
+  }
   cfg.validate();
   if (std::abs(dt - scene.control.dt) > 1e-12 && !req.paper_mpc) {
     char w[200];
@@ -211,6 +246,7 @@ BuiltController make_controller(const Scene& scene, const Trajectory& traj,
 SimulationResult simulate(const Scene& scene, const Trajectory& planned,
                           const SimulateRequest& req) {
   validate_controller_choice(req, req.controller.value_or(scene.control.controller));
+  const control::FeedbackMode mode = feedback_mode(req, true);
   const Trajectory traj = trajectory_for_run(scene, planned, req);
   const double dt = traj.dt;
   BuiltController built = make_controller(scene, traj, req);
@@ -223,7 +259,21 @@ SimulationResult simulate(const Scene& scene, const Trajectory& planned,
 
   control::SimulatedRobot robot(scene.robot,
                                 req.ideal_plant ? control::PlantConfig::ideal() : scene.plant);
-  control::place_at_start(robot, traj);
+  if (mode == control::FeedbackMode::Encoder) {
+    control::place_at_start(robot, traj);
+  } else {
+    // The arm starts where its feedback sees the trajectory's start: the camera sees true angles.
+    robot.reset(traj.state(0), traj.samples.front().t);
+  }
+  result.feedback = mode;
+  result.joint_offsets = robot.config().joint_offsets;
+  // Camera feedback: the decorator is the plant the clock advances and the loop's backend.
+  std::optional<VisionFeedback> vision;
+  if (mode != control::FeedbackMode::Encoder) {
+    vision.emplace(make_vision_feedback(scene, robot, mode, dt));
+    vision->backend->restart();
+    result.camera_description = vision->description;
+  }
   control::RunProgram program;
   program.segments.push_back(
       control::RunSegment::owning(control::RunPhase::Trajectory, traj, std::move(controller)));
@@ -259,12 +309,22 @@ SimulationResult simulate(const Scene& scene, const Trajectory& planned,
       if (!any) std::this_thread::sleep_for(std::chrono::microseconds(200));
     }
   });
-  control::SimulatedClock clock(robot, dt);
-  control::LoopRunner runner(scene.robot, robot, &robot, clock, sink);
-  const control::LoopStatus status = runner.run(program);
-  loop_done.store(true, std::memory_order_release);
-  writer.join();
-  result.summary = control::finish_summary(metrics, status, runner.stop_reason());
+  auto run_loop = [&](auto& plant, control::RobotBackend& backend,
+                      const control::GroundTruth& truth) {
+    control::SimulatedClock clock(plant, dt);
+    control::LoopRunner runner(scene.robot, backend, &truth, clock, sink);
+    const control::LoopStatus status = runner.run(program);
+    loop_done.store(true, std::memory_order_release);
+    writer.join();
+    result.summary = control::finish_summary(metrics, status, runner.stop_reason());
+  };
+  if (vision) {
+    run_loop(*vision->backend, *vision->backend, *vision->backend);
+    result.camera = vision->backend->stats();
+  } else {
+    run_loop(robot, robot, robot);
+  }
+  link_tool_error(scene.robot, result);
   if (qp_ring) {
     qp_out.flush();
     if (!qp_out) {
@@ -279,18 +339,53 @@ std::string simulation_summary(const SimulationResult& r) {
   std::string out;
   for (const std::string& w : r.warnings) out += "WARNING: " + w + "\n";
   char buf[1024];
+  std::snprintf(buf, sizeof buf,
+                "%s at %.0f ms: %zu steps%s%s\n"
+                "  end-effector error (eq. 33): max %.2f mm, RMS %.2f mm (true angles: max %.2f "
+                "mm)\n",
+                r.controller.c_str(), r.dt * 1e3, s.steps, s.completed ? "" : ", STOPPED: ",
+                s.stop_reason.c_str(), s.max_e_ee * 1e3, s.rms_e_ee * 1e3, s.max_e_ee_true * 1e3);
+  out += buf;
+  // The tool where it really is, next to where the feedback saw it: the two differ by the joint
+  // offsets the encoders cannot see and by what the camera gets wrong.
+  const bool offsets = r.joint_offsets.cwiseAbs().maxCoeff() > 0.0;
+  std::snprintf(buf, sizeof buf,
+                "  true tool error (ground truth, the plant's link angles%s): max %.2f mm, RMS "
+                "%.2f mm\n",
+                offsets ? " with its joint offsets" : "", r.max_e_ee_link * 1e3,
+                r.rms_e_ee_link * 1e3);
+  out += buf;
   std::snprintf(
       buf, sizeof buf,
-      "%s at %.0f ms: %zu steps%s%s\n"
-      "  end-effector error (eq. 33): max %.2f mm, RMS %.2f mm (true angles: max %.2f mm)\n"
       "  max |u| %.3f A, constrained steps %d, fallback steps %d\n"
       "  step time: median %.1f us, p99 %.1f us, max %.1f us; QP iterations mean %.2f, max %d",
-      r.controller.c_str(), r.dt * 1e3, s.steps,
-      s.completed ? "" : ", STOPPED: ", s.stop_reason.c_str(), s.max_e_ee * 1e3, s.rms_e_ee * 1e3,
-      s.max_e_ee_true * 1e3, s.max_abs_u, s.constrained_steps, s.fallback_steps,
-      s.solve_time_median * 1e6, s.solve_time_p99 * 1e6, s.solve_time_max * 1e6, s.iterations_mean,
-      s.iterations_max);
+      s.max_abs_u, s.constrained_steps, s.fallback_steps, s.solve_time_median * 1e6,
+      s.solve_time_p99 * 1e6, s.solve_time_max * 1e6, s.iterations_mean, s.iterations_max);
   out += buf;
+  if (r.camera) {
+    const control::CameraFeedbackStats& c = *r.camera;
+    constexpr double deg = 180.0 / M_PI;
+    std::snprintf(buf, sizeof buf,
+                  "\n  feedback %s (%s): %llu frames measured, %llu lost%s%s, oldest frame read "
+                  "%.1f ms after its exposure\n"
+                  "  vision vs encoders at the exposure (eq. 35): max |dalpha| %.3f deg, |dbeta| "
+                  "%.3f deg; camera vs truth: max %.3f / %.3f deg",
+                  control::to_string(r.feedback), r.camera_description.c_str(),
+                  static_cast<unsigned long long>(c.frames),
+                  static_cast<unsigned long long>(c.lost), c.lost > 0 ? ": " : "",
+                  c.last_lost_reason, c.max_frame_age * 1e3, c.max_abs_deviation[0] * deg,
+                  c.max_abs_deviation[1] * deg, c.max_abs_camera_error[0] * deg,
+                  c.max_abs_camera_error[1] * deg);
+    out += buf;
+    if (r.feedback == control::FeedbackMode::Fused) {
+      std::snprintf(buf, sizeof buf,
+                    "\n  fused joint offset estimate %+.3f / %+.3f deg (plant %+.3f / %+.3f deg), "
+                    "%d frames used, %d rejected",
+                    c.offset[0] * deg, c.offset[1] * deg, r.joint_offsets[0] * deg,
+                    r.joint_offsets[1] * deg, c.offset_updates, c.offset_rejected);
+      out += buf;
+    }
+  }
   if (s.disturbance_estimated) {
     std::snprintf(buf, sizeof buf,
                   "\n  estimated input disturbance (what the model gets wrong): final %+.3f / "

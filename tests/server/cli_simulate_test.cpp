@@ -120,7 +120,7 @@ TEST(CliSimulate, BadInputGivesAClearErrorAndNoLog) {
                 .exit_code,
             2);
   const auto vision =
-      run_armop("simulate " + kScene + " --traj " + traj + " --feedback vision --out " + log, dir);
+      run_armop("simulate " + kScene + " --traj " + traj + " --feedback sonar --out " + log, dir);
   EXPECT_EQ(vision.exit_code, 2);
   EXPECT_NE(vision.err.find("encoder"), std::string::npos);
   EXPECT_FALSE(fs::exists(log));

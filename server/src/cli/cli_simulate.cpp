@@ -96,7 +96,9 @@ void register_simulate(CLI::App& app, CommandList& commands) {
   sub->add_option("--cost-indexing", a->cost_indexing,
                   "MPC cost (22): shifted (states k+1..k+N, default) or printed (k..k+N-1)")
       ->check(CLI::IsMember({"shifted", "printed"}));
-  sub->add_option("--feedback", a->feedback, "encoder (vision arrives with the vision module)")
+  sub->add_option("--feedback", a->feedback,
+                  "encoder, vision (the synthetic camera's measured angles) or fused (encoders "
+                  "corrected by the camera)")
       ->capture_default_str();
   sub->add_option("--dt", a->dt, "Controller period [s], a multiple of the trajectory's")
       ->check(CLI::PositiveNumber);

@@ -6,6 +6,7 @@
 #include <string>
 #include <vector>
 
+#include "armop/control/camera_feedback.hpp"
 #include "armop/control/closed_loop.hpp"
 #include "armop/control/mpc.hpp"
 #include "armop/server/scene.hpp"
@@ -16,7 +17,8 @@ namespace armop {
 struct ControllerChoice {
   std::optional<std::string> controller;  ///< mpc | ff | pid; default: the scene's
   std::optional<control::Prediction> prediction;
-  std::string feedback = "encoder";  ///< encoder (vision arrives with the vision issue)
+  /// encoder | vision | fused (the camera modes on the simulated plant only: `armop simulate`)
+  std::string feedback = "encoder";
   std::optional<double> dt;          ///< controller period; a multiple of the trajectory's
   std::optional<int> horizon;
   std::optional<bool> printed_cost_indexing;  ///< cost (22) read literally (see MpcConfig)
@@ -40,7 +42,11 @@ struct BuiltController {
 /// The planned trajectory at the choice's period, checked against the scene's joint limits.
 Trajectory trajectory_for_run(const Scene& scene, const Trajectory& planned,
                               const ControllerChoice& choice);
-/// Builds the chosen controller for `traj` (already at its period).
+/// The choice's feedback mode; throws InvalidRequest for an unknown one, and for a camera mode
+/// (vision, fused) unless the run has a camera (`camera`: armop simulate's synthetic one).
+control::FeedbackMode feedback_mode(const ControllerChoice& choice, bool camera);
+/// Builds the chosen controller for `traj` (already at its period). Does not check the feedback
+/// mode: that is the runner's (feedback_mode()).
 BuiltController make_controller(const Scene& scene, const Trajectory& traj,
                                 const ControllerChoice& choice);
 
@@ -50,6 +56,15 @@ struct SimulationResult {
   std::vector<control::RunLogRow> log;
   double dt = 0.0;
   std::vector<std::string> warnings;  ///< settings the operator should know are off their tuning
+  control::FeedbackMode feedback = control::FeedbackMode::Encoder;
+  /// Vision and fused feedback: what the camera saw (frames, losses, eq. 35 deviations).
+  std::optional<control::CameraFeedbackStats> camera;
+  std::string camera_description;  ///< e.g. "synthetic 1936x1216 at 166 fps, on_lost hold"
+  /// The plant's joint offsets [rad] (true link angle - encoder reading), for the ground truth.
+  Vec2 joint_offsets = Vec2::Zero();
+  /// Eq. 33 with the plant's TRUE link angles (joint offsets included) over the trajectory [m]:
+  /// the tool where it really is, whatever the feedback saw.
+  double max_e_ee_link = 0.0, rms_e_ee_link = 0.0;
 };
 
 /// Throws std::invalid_argument for an unusable request (exit 2 at the CLI) and

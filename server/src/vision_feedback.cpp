@@ -1,0 +1,105 @@
+#include "armop/server/vision_feedback.hpp"
+
+#include <cstdio>
+
+#include "armop/model/error.hpp"
+#include "armop/vision/camera_setup.hpp"
+#include "armop/vision/marker_tracker.hpp"
+#include "armop/vision/synthetic_camera.hpp"
+#include "armop/vision/velocity_estimator.hpp"
+
+namespace armop {
+namespace {
+
+// The synthetic camera renders the frame, the tracker measures it (windows around the predicted
+// markers), the velocity estimator turns the exposure-stamped angles into velocities.
+class SyntheticJointCamera final : public control::JointCamera {
+ public:
+  SyntheticJointCamera(const vision::CameraSetup& setup, const RobotParams& model)
+      : camera_(setup, model, setup.synthetic.seed),
+        tracker_(setup, model),
+        velocity_(vision::make_velocity_estimator(vision::VelocityMethod::Kalman)) {}
+
+  control::CameraShot shoot(const Vec2& q_start, const Vec2& q_end, double t_mid, double,
+                            const Vec2* predicted) override {
+    camera_.render(q_start, q_end, t_mid, frame_);
+    const vision::VisionMeasurement& m = tracker_.measure(frame_, predicted);
+    control::CameraShot shot;
+    if (m.status != vision::MeasureStatus::Ok) {
+      shot.reason = m.reason[0] != '\0' ? m.reason : "no measurement";
+      return shot;
+    }
+    velocity_->update(m.t, m.q);
+    const vision::JointRates rates = velocity_->at(m.t);
+    shot.ok = true;
+    shot.q = m.q;
+    shot.qd = rates.valid ? rates.qd : Vec2::Zero();
+    return shot;
+  }
+
+  void reset() override {
+    tracker_.reset();
+    velocity_->reset();
+  }
+
+ private:
+  vision::SyntheticCamera camera_;
+  vision::MarkerTracker tracker_;
+  std::unique_ptr<vision::VelocityEstimator> velocity_;
+  vision::Frame frame_;
+};
+
+control::LostFramePolicy lost_policy(vision::LostMarkerPolicy p) {
+  switch (p) {
+    case vision::LostMarkerPolicy::Hold:
+      return control::LostFramePolicy::Hold;
+    case vision::LostMarkerPolicy::Encoders:
+      return control::LostFramePolicy::Encoders;
+    case vision::LostMarkerPolicy::Stop:
+      return control::LostFramePolicy::Stop;
+  }
+  return control::LostFramePolicy::Stop;
+}
+
+// The scene's camera: its `camera:` section as vision reads it, else the default synthetic camera.
+vision::CameraSetup camera_setup_of(const Scene& scene) {
+  if (!scene.camera) return {};
+  // The scene's camera section as vision reads it, where the scene carries it (issue 12's scene
+  // wiring); else the default synthetic camera.
+  if constexpr (requires { scene.camera->setup; }) {
+    return scene.camera->setup;
+  } else {
+    return {};
+  }
+}
+
+}  // namespace
+
+VisionFeedback make_vision_feedback(const Scene& scene, control::SimulatedRobot& robot,
+                                    control::FeedbackMode mode, double max_period) {
+  const vision::CameraSetup setup = camera_setup_of(scene);
+  if (setup.source != "synthetic") {
+    throw Error(ErrorKind::InvalidRequest, "feedback",
+                "vision feedback in simulation renders the synthetic camera; the scene's camera "
+                "is '" + setup.source + "'");
+  }
+  control::CameraFeedbackConfig cfg;
+  cfg.mode = mode;
+  cfg.timing.frame_period = 1.0 / setup.synthetic.frame_rate;
+  cfg.timing.exposure = setup.synthetic.exposure;
+  cfg.timing.latency = setup.synthetic.latency;
+  cfg.on_lost = lost_policy(setup.on_lost);
+  cfg.max_period = max_period;
+  VisionFeedback v;
+  v.camera = std::make_unique<SyntheticJointCamera>(setup, scene.robot);
+  v.backend = std::make_unique<control::CameraFeedback>(robot, *v.camera, cfg);
+  char buf[160];
+  std::snprintf(buf, sizeof buf, "synthetic camera %dx%d at %.0f fps, latency %.1f ms, on_lost %s",
+                setup.model.intrinsics.width, setup.model.intrinsics.height,
+                setup.synthetic.frame_rate, setup.synthetic.latency * 1e3,
+                control::to_string(cfg.on_lost));
+  v.description = buf;
+  return v;
+}
+
+}  // namespace armop
