@@ -139,8 +139,10 @@ class OffsetEstimator {
 /// The state estimator's noise model for camera feedback: angles with the camera's noise (at
 /// least `angle_noise` [rad]) and velocities trusted as little as `velocity_noise` [rad/s], so
 /// that the model and the commanded currents, not the camera's differences, give the velocity.
+/// Scenario 2, velocity_noise 0.04 (the encoder's) / 0.3 / 0.6 / 1.0 / 1.5 rad/s: 42 / 24 / 25 /
+/// 26 / 1482 mm at 200 ms (scene-200ms.yaml), 3.3 / 2.9 / 2.9 mm at 0.3 / 0.6 / 1.0 at 20 ms.
 EstimatorConfig camera_estimator(EstimatorConfig encoder, double angle_noise = 3e-4,
-                                 double velocity_noise = 2.0);
+                                 double velocity_noise = 0.6);
 
 struct CameraFeedbackConfig {
   FeedbackMode mode = FeedbackMode::Vision;  ///< Vision or Fused (Encoder: no decorator needed)
