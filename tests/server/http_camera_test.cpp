@@ -82,7 +82,9 @@ class HttpCamera : public ::testing::Test {
     for (int i = 0; i < 600; ++i) {
       st = status();
       const json& cam = st["camera"];
-      if (cam.is_object() && cam["measurement"].is_object() && cam["measurement"]["ok"] == true)
+      // A few frames: the frame rate needs two.
+      if (cam.is_object() && cam["measurement"].is_object() && cam["measurement"]["ok"] == true &&
+          cam["frames"].get<int>() >= 3)
         return st;
       std::this_thread::sleep_for(100ms);
     }
@@ -226,12 +228,12 @@ TEST_F(HttpCamera, TokenRulesAndNoCamera) {
 TEST_F(HttpCamera, AnUnknownCameraIsRefusedAtStart) {
   const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
   dir_ = scratch_dir(std::string("http_camera_") + info->name());
-  // Refused before anything listens: exit 2 (a bad request), the flag and the choices named.
+  // Refused before anything listens: exit 2 (a bad request), the flag and the spec named.
   const CliResult bad =
       run_armop("serve --port 0 --data " + (dir_ / "data").string() + " --camera webcam", dir_);
   EXPECT_EQ(bad.exit_code, 2) << bad.out << bad.err;
   EXPECT_NE(bad.err.find("--camera"), std::string::npos) << bad.err;
-  EXPECT_NE(bad.err.find("synthetic"), std::string::npos) << bad.err;
+  EXPECT_NE(bad.err.find("webcam"), std::string::npos) << bad.err;
 }
 
 TEST_F(HttpCamera, RunFeedbackIsValidated) {
