@@ -22,13 +22,14 @@ all=(svg scene mesh socketcand powercube trajectory_csv)
 targets=("$@")
 [ ${#targets[@]} -gt 0 ] || targets=("${all[@]}")
 
+mkdir -p "$build"
 launcher=()
 if command -v ccache >/dev/null 2>&1; then launcher=(-DCMAKE_CXX_COMPILER_LAUNCHER=ccache); fi
 cmake -S "$root" -B "$build" -DCMAKE_CXX_COMPILER=clang++-14 -DCMAKE_BUILD_TYPE=RelWithDebInfo \
-  -DARMOP_FUZZ=ON -DARMOP_BUILD_BENCH=OFF "${launcher[@]}" >"$build.configure.log" 2>&1 ||
-  { cat "$build.configure.log"; exit 2; }
-cmake --build "$build" -j"$jobs" --target "${targets[@]/%/_fuzz}" >"$build.build.log" 2>&1 ||
-  { tail -50 "$build.build.log"; exit 2; }
+  -DARMOP_FUZZ=ON -DARMOP_BUILD_BENCH=OFF "${launcher[@]}" >"$build/fuzz-configure.log" 2>&1 ||
+  { cat "$build/fuzz-configure.log"; exit 2; }
+cmake --build "$build" -j"$jobs" --target "${targets[@]/%/_fuzz}" >"$build/fuzz-build.log" 2>&1 ||
+  { tail -50 "$build/fuzz-build.log"; exit 2; }
 
 declare -A extra=()  # per-target libFuzzer options
 status=0
