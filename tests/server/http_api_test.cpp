@@ -35,10 +35,6 @@ const std::string kRunLogHeader =
     "t,q1_des,q2_des,qd1_des,qd2_des,q1,q2,qd1,qd2,u1,u2,u1_ff,u2_ff,e_ee";
 const std::string kPlanCsvHeader = "t,q1,q2,qd1,qd2,qdd1,qdd2,u1_ff,u2_ff,x_ee,y_ee";
 
-httplib::Headers bearer(const std::string& token) { return {{"Authorization", "Bearer " + token}}; }
-
-json body_of(const httplib::Result& r) { return json::parse(r->body, nullptr, false); }
-
 /// Asserts a JSON error answer of the given status and kind.
 void expect_error(const httplib::Result& r, int status, const std::string& kind,
                   const std::string& context) {

@@ -28,9 +28,6 @@ namespace {
 using nlohmann::json;
 using namespace std::chrono_literals;
 
-httplib::Headers bearer(const std::string& token) { return {{"Authorization", "Bearer " + token}}; }
-json body_of(const httplib::Result& r) { return json::parse(r->body, nullptr, false); }
-
 cv::Mat decode(const std::string& bytes) {
   const std::vector<unsigned char> buf(bytes.begin(), bytes.end());
   return cv::imdecode(buf, cv::IMREAD_COLOR);

@@ -28,9 +28,6 @@ namespace {
 using nlohmann::json;
 using namespace std::chrono_literals;
 
-httplib::Headers bearer(const std::string& token) { return {{"Authorization", "Bearer " + token}}; }
-json body_of(const httplib::Result& r) { return json::parse(r->body, nullptr, false); }
-
 class HttpHardware : public ::testing::Test {
  protected:
   void start(const std::vector<std::string>& args) {

@@ -37,9 +37,6 @@ namespace {
 using nlohmann::json;
 using namespace std::chrono_literals;
 
-httplib::Headers bearer(const std::string& token) { return {{"Authorization", "Bearer " + token}}; }
-json body_of(const httplib::Result& r) { return json::parse(r->body, nullptr, false); }
-
 std::string scene_file() { return source_path("scenes/powercube-2dof/scene-obstacles.yaml"); }
 
 class HttpObstacles : public ::testing::Test {
