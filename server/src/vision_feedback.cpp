@@ -61,18 +61,6 @@ control::LostFramePolicy lost_policy(vision::LostMarkerPolicy p) {
   return control::LostFramePolicy::Stop;
 }
 
-// The scene's camera: its `camera:` section as vision reads it, else the default synthetic camera.
-vision::CameraSetup camera_setup_of(const Scene& scene) {
-  if (!scene.camera) return {};
-  // The scene's camera section as vision reads it, where the scene carries it (issue 12's scene
-  // wiring); else the default synthetic camera.
-  if constexpr (requires { scene.camera->setup; }) {
-    return scene.camera->setup;
-  } else {
-    return {};
-  }
-}
-
 }  // namespace
 
 VisionFeedback make_vision_feedback(const Scene& scene, control::SimulatedRobot& robot,

@@ -130,23 +130,6 @@ std::unique_ptr<vision::CameraSource> open_device(const std::string& spec,
   }
 }
 
-// The scene's whole camera section where Scene carries it (CameraSettings::setup), else the
-// default camera with the scene's plane homography: this file builds against either Scene.
-template <class Settings>
-vision::CameraSetup setup_from(const Settings& settings) {
-  if constexpr (requires { settings.setup; }) {
-    return settings.setup;
-  } else {
-    vision::CameraSetup setup;
-    setup.plane_homography = settings.plane_homography;
-    return setup;
-  }
-}
-
-vision::CameraSetup camera_setup_of(const Scene& scene) {
-  return scene.camera ? setup_from(*scene.camera) : vision::CameraSetup{};
-}
-
 json vec2_json(const Vec2& v) { return json::array({v[0], v[1]}); }
 
 // A token for the API (vision::to_string says it in words).

@@ -48,13 +48,7 @@
 #include "armop/server/run_store.hpp"
 #include "armop/server/simulation.hpp"
 #include "feedback_switch.hpp"
-// The camera feedback of a run comes from make_vision_feedback (helper vloop's
-// server/vision_feedback.hpp). Where a checkout does not have it yet, camera feedback runs are
-// refused with the reason and everything else works.
-#if __has_include("armop/server/vision_feedback.hpp")
 #include "armop/server/vision_feedback.hpp"
-#define ARMOP_HAVE_VISION_FEEDBACK 1
-#endif
 
 namespace armop {
 namespace {
@@ -1231,18 +1225,11 @@ void Operator::Impl::check_camera_feedback(const std::string& feedback) const {
 
 void Operator::Impl::attach_camera_feedback(ActiveRun& run, const std::string& feedback,
                                             double dt) const {
-#ifdef ARMOP_HAVE_VISION_FEEDBACK
   VisionFeedback v =
       make_vision_feedback(scene, *backend.sim, *control::parse_feedback_mode(feedback), dt);
   run.camera = std::move(v.camera);
   run.vision = std::move(v.backend);
   run.camera_description = std::move(v.description);
-#else
-  (void)run;
-  (void)dt;
-  bad_field("feedback", "feedback '" + feedback + "' is not available in this build yet (the "
-                        "synthetic camera feedback for the loop has not landed); use encoder");
-#endif
 }
 
 std::unique_ptr<ActiveRun> Operator::Impl::prepare_run(const json& j) {

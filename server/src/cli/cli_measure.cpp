@@ -26,16 +26,9 @@ const FlagNames kMeasureFlags = {{"camera", "--camera"}, {"image", "--image"},
 
 constexpr double kRadToDeg = 180.0 / RobotParams::kPi;
 
-// The scene's `camera:` section as vision reads it (calibration relative to the scene), or the
-// default synthetic camera; --camera replaces the calibration. (Once Scene carries the whole
-// CameraSetup, scene.camera->setup is the same thing.)
-vision::CameraSetup camera_setup(const MeasureArgs& a) {
-  vision::CameraSetup setup;
-  const ConfigNode root = ConfigNode::load_file_extending(a.scene);
-  if (const auto section = root.optional_child("camera")) {
-    setup = vision::load_camera_setup(*section,
-                                      std::filesystem::path(a.scene).parent_path().string());
-  }
+// The scene's camera setup; --camera replaces its calibration.
+vision::CameraSetup camera_setup(const Scene& scene, const MeasureArgs& a) {
+  vision::CameraSetup setup = camera_setup_of(scene);
   if (!a.camera.empty()) setup.model = vision::read_camera_file(a.camera);
   return setup;
 }
@@ -59,7 +52,7 @@ vision::Frame read_frame(const std::string& path, const vision::CameraModel& mod
 int run_measure(const MeasureArgs& a) {
   return run_reporting_failures("measure", kMeasureFlags, [&a] {
     const Scene scene = load_scene(a.scene);
-    const vision::CameraSetup setup = camera_setup(a);
+    const vision::CameraSetup setup = camera_setup(scene, a);
     const vision::Frame frame = read_frame(a.image, setup.model);
     Vec2 predicted;
     if (!a.predicted.empty()) {

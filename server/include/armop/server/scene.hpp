@@ -85,6 +85,12 @@ struct Scene {
   std::shared_ptr<const planner::CollisionWorld> collision;
 };
 
+/// The scene's camera section as vision reads it, or the default synthetic camera when the scene
+/// has none.
+inline vision::CameraSetup camera_setup_of(const Scene& scene) {
+  return scene.camera ? scene.camera->setup : vision::CameraSetup{};
+}
+
 /// Parses scene YAML; `source_name` names it in messages. Throws ConfigError.
 Scene parse_scene(std::string_view yaml, const std::string& source_name);
 /// Reads and parses a scene file. Throws ConfigError.
