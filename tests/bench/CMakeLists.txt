@@ -3,6 +3,7 @@ file(GLOB bench_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
 # serve_bench.cpp is its own program (it has a main and talks to armop serve), not a Google
 # Benchmark source.
 list(FILTER bench_sources EXCLUDE REGEX "/serve_bench\\.cpp$")
+list(FILTER bench_sources EXCLUDE REGEX "/abuse_bench\\.cpp$")  # armop-abuse-bench, below
 add_executable(armop-bench ${bench_sources})
 target_link_libraries(armop-bench PRIVATE armop_app armop_control armop_planner armop_model
                       benchmark::benchmark nlohmann_json::nlohmann_json armop_warnings)
@@ -20,3 +21,15 @@ target_compile_definitions(armop-serve-bench PRIVATE
   ARMOP_SOURCE_DIR="${PROJECT_SOURCE_DIR}" ARMOP_EXE="$<TARGET_FILE:armop>")
 add_dependencies(armop-serve-bench armop)
 # --- end armop-serve-bench ---
+
+# --- armop-abuse-bench (owner: load) ---
+# Stop's latency under slowloris, never-reading streams and idle connections against the real
+# `armop serve` (issue 13); measures, never asserts, so not in ctest.
+add_executable(armop-abuse-bench abuse_bench.cpp)
+target_link_libraries(armop-abuse-bench PRIVATE PkgConfig::HTTPLIB nlohmann_json::nlohmann_json
+                      armop_warnings)
+target_include_directories(armop-abuse-bench PRIVATE ${PROJECT_SOURCE_DIR}/tests/support)
+target_compile_definitions(armop-abuse-bench PRIVATE
+  ARMOP_SOURCE_DIR="${PROJECT_SOURCE_DIR}" ARMOP_EXE="$<TARGET_FILE:armop>")
+add_dependencies(armop-abuse-bench armop)
+# --- end armop-abuse-bench ---

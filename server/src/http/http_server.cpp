@@ -23,9 +23,12 @@
 #include <thread>
 #include <vector>
 
+#include <sys/resource.h>
+
 #include "armop/model/error.hpp"
 #include "armop/server/event_hub.hpp"
 #include "armop/web/assets.hpp"
+#include "connection_gate.hpp"
 #include "http_policy.hpp"
 
 namespace armop {
@@ -195,6 +198,9 @@ struct HttpServer::Impl {
   std::atomic<bool> listener_done{false};
   std::atomic<std::size_t> streams{0};
   std::unique_ptr<http::HostPolicy> hosts;  // known once the port is bound
+  // Accepts, holds connections until their request is complete and serves them on fixed pools
+  // (connection_gate.hpp); runs on `listener`. httplib itself never listens.
+  std::unique_ptr<http::ConnectionGate> gate;
 
   Impl(Operator& o, const AccessTokens& t, HttpOptions opts)
       : op(o), tokens(t), options(std::move(opts)) {
@@ -213,17 +219,16 @@ struct HttpServer::Impl {
 };
 
 void HttpServer::Impl::configure() {
-  const std::size_t pool = options.max_stream_clients + std::max<std::size_t>(options.threads, 1);
-  server.new_task_queue = [pool] { return new httplib::ThreadPool(pool); };
   server.set_payload_max_length(options.max_upload_bytes);
-  server.set_read_timeout(std::chrono::seconds(5));
-  server.set_write_timeout(std::chrono::seconds(5));
-  // Short: an idle keep-alive connection holds a pool thread for this long.
+  // Connections, their timeouts and the pools are the gate's (start()); these two only shape the
+  // Keep-Alive header httplib writes, which tells clients the gate's limits.
   server.set_keep_alive_timeout(2);
   server.set_keep_alive_max_count(100);
-  // Small answers (status, samples, Stop) must not wait for Nagle's algorithm to meet the
-  // client's delayed ACK: that costs ~40 ms per request on a keep-alive connection.
-  server.set_tcp_nodelay(true);
+  // An answer that says "Connection: close" closes the connection even when the client asked to
+  // keep it (httplib would read the next request from it).
+  server.set_post_routing_handler([](const httplib::Request&, httplib::Response& res) {
+    if (res.get_header_value("Connection") == "close") http::ConnectionGate::close_after_response();
+  });
   server.set_default_headers({
       {"Content-Security-Policy",
        "default-src 'self'; script-src 'self'; style-src 'self'; img-src 'self' data: blob:; "
@@ -693,22 +698,33 @@ int HttpServer::start() {
                 "port must be 0..65535, got " + std::to_string(o.port));
   }
   errno = 0;
-  int port = o.port;
-  if (port == 0) {
-    port = s.server.bind_to_any_port(o.bind);
-    if (port <= 0) port = -1;
-  } else if (!s.server.bind_to_port(o.bind, port)) {
-    port = -1;
-  }
-  if (port < 0) {
+  int port = -1;
+  const int fd = http::listen_socket(o.bind, o.port, port);
+  if (fd < 0) {
     const std::string why = errno != 0 ? std::strerror(errno) : "the address is not available";
     throw Error(ErrorKind::Io, o.port == 0 ? "bind" : "port",
                 "cannot listen on " + o.bind + ":" + std::to_string(o.port) + ": " + why);
   }
+  // Every open connection is a descriptor: let the gate's limit, not the shell's default soft
+  // limit (often 1024), decide how many clients wait at once.
+  rlimit files{};
+  if (getrlimit(RLIMIT_NOFILE, &files) == 0) {
+    const rlim_t want = std::min<rlim_t>(files.rlim_max, o.max_connections + 256);
+    if (files.rlim_cur < want) {
+      files.rlim_cur = want;
+      setrlimit(RLIMIT_NOFILE, &files);
+    }
+  }
+  http::GateOptions g;
+  g.head_timeout = std::chrono::milliseconds(o.head_timeout_ms);
+  g.max_connections = std::max<std::size_t>(o.max_connections, 1);
+  g.stream_threads = std::max<std::size_t>(o.max_stream_clients, 1);
+  g.general_threads = std::max<std::size_t>(o.threads, 1);
   s.port = port;
   s.hosts = std::make_unique<http::HostPolicy>(o.bind, port);
+  s.gate = std::make_unique<http::ConnectionGate>(s.server, fd, g);
   s.listener = std::thread([&s] {
-    s.server.listen_after_bind();
+    s.gate->run();
     s.listener_done = true;
   });
   return port;
@@ -720,12 +736,7 @@ void HttpServer::stop() {
   auto& s = *impl_;
   if (!s.listener.joinable()) return;
   s.stopping = true;
-  // httplib's stop() does nothing until the listener thread has marked itself running; a stop
-  // right after start() must wait for that or the listener would never end.
-  while (!s.listener_done.load() && !s.server.is_running()) {
-    std::this_thread::sleep_for(std::chrono::milliseconds(1));
-  }
-  if (!s.listener_done.load()) s.server.stop();
+  s.gate->stop();
   s.listener.join();
 }
 

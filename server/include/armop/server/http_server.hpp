@@ -4,11 +4,13 @@
 // UI. It is a thin translation layer: it never touches the robot; every answer comes from
 // Operator.
 //
-// Bounds (cpp-httplib 0.11 holds one pool thread per open connection, and an event stream is a
-// connection that stays open): at most `max_stream_clients` streams at once (503 beyond), and a
-// fixed pool of `max_stream_clients + threads` threads, so that open streams always leave
-// `threads` threads for ordinary requests such as POST /api/stop. Request bodies are bounded by
-// `max_upload_bytes` (413 beyond), sockets by read/write/keep-alive timeouts.
+// Bounds: connections wait in one poll() thread (server/src/http/connection_gate.hpp) until their
+// request head has arrived (`head_timeout_ms`, else closed; at most `max_connections` open, the
+// oldest unfinished one dropped for a newcomer), so slow or idle clients never hold a thread.
+// Complete requests are served by fixed pools: Stop (POST /api/stop, POST /api/runs/{id}/stop)
+// by its own threads, at most `max_stream_clients` streams (503 beyond) by theirs, the rest by
+// `threads`. Request bodies are bounded by `max_upload_bytes` (413 beyond), reads and writes by
+// timeouts (a stream client that stops reading is dropped).
 //
 // Thread safety: start() and stop() from one thread (the owner); handlers run on the pool.
 #include <cstddef>
@@ -26,7 +28,9 @@ struct HttpOptions {
   int port = 8080;                 ///< 0: an ephemeral port; port() tells which
   std::size_t max_upload_bytes = std::size_t{16} << 20;  ///< largest request body [bytes]
   std::size_t max_stream_clients = 32;                   ///< concurrent GET /api/events clients
-  std::size_t threads = 16;  ///< pool threads for requests other than streams
+  std::size_t threads = 16;  ///< pool threads for requests other than streams and Stop
+  std::size_t max_connections = 4096;  ///< open connections at once (waiting ones are dropped first)
+  int head_timeout_ms = 5000;          ///< a request's head must arrive within this [ms]
 };
 
 class HttpServer {
