@@ -369,6 +369,8 @@ std::vector<std::vector<Vec2>> slab_cross_section(const TriangleMesh& mesh, doub
 
 struct CollisionWorld::Impl {
   std::vector<std::shared_ptr<fcl::CollisionObjectd>> objects;
+  /// Per obstacle: an axis-aligned box, whose distance to a part's axis is exact from its bounds.
+  std::vector<bool> exact_box;
   std::shared_ptr<fcl::Capsuled> link1, link2;
   std::shared_ptr<fcl::Sphered> tool;
 };
@@ -409,6 +411,9 @@ CollisionWorld::CollisionWorld(const RobotParams& robot, const ArmCollisionGeome
     auto obj = std::make_shared<fcl::CollisionObjectd>(geom, pose);
     obj->computeAABB();
     impl_->objects.push_back(std::move(obj));
+    // Unrotated: the bounds are the box's own corners (the same sums as FCL's frame transform).
+    impl_->exact_box.push_back(o.spec.kind == ObstacleKind::kBox &&
+                               o.spec.pose().linear() == Eigen::Matrix3d::Identity());
   }
   impl_->link1 = std::make_shared<fcl::Capsuled>(arm_.link_radius[0], robot_.l1);
   impl_->link2 = std::make_shared<fcl::Capsuled>(arm_.link_radius[1], robot_.l2);
@@ -467,102 +472,195 @@ double segment_box_distance(const Vec2& a, const Vec2& b, const Eigen::AlignedBo
 
 }  // namespace
 
+namespace {
+
+// The arm at one configuration: its parts as FCL objects, their axes (a capsule is its axis
+// segment grown by its radius; the tool sphere its centre, a segment of zero length) and the
+// point that tells inside from outside a closed mesh.
+struct ArmAt {
+  std::array<fcl::CollisionObjectd, 3> parts;
+  std::array<std::pair<Vec2, Vec2>, 3> axes;
+  Eigen::Vector3d probe;
+  // Parts to query: the tool sphere lies inside link 2's capsule when it is no larger (it is
+  // centred on the capsule's end), so it can never be nearer than link 2.
+  std::size_t count = 3;
+};
+
+fcl::Transform3d at_point(const Vec2& p) {
+  fcl::Transform3d T = fcl::Transform3d::Identity();
+  T.translation() = Eigen::Vector3d(p.x(), p.y(), 0.0);
+  return T;
+}
+
+// Obstacles nearest first by `key(i)` (a lower bound), so that pruning skips more.
+template <class Key, class Visit>
+void nearest_first(std::size_t n, const Key& key, const Visit& visit) {
+  std::array<std::pair<double, std::size_t>, 16> small;
+  std::vector<std::pair<double, std::size_t>> large;
+  std::pair<double, std::size_t>* order = small.data();
+  if (n > small.size()) {
+    large.resize(n);
+    order = large.data();
+  }
+  for (std::size_t i = 0; i < n; ++i) order[i] = {key(i), i};
+  std::sort(order, order + n);
+  for (std::size_t rank = 0; rank < n; ++rank) visit(order[rank].second);
+}
+
+// FCL's distance between an arm part and an obstacle, reduced by `tolerance` (a lower bound
+// within it), 0 in contact (GJK's distance is not defined there; a collision query makes sure
+// and gives the contact point). The nearest points go to `result`.
+double fcl_distance(const fcl::CollisionObjectd& part, const fcl::CollisionObjectd& obstacle,
+                    double tolerance, fcl::DistanceResultd& result) {
+  fcl::DistanceRequestd request(true, false, 0.0, tolerance,
+                                tolerance > 0.0 ? 0.01 * tolerance : 1e-9, fcl::GST_INDEP);
+  fcl::distance(&part, &obstacle, request, result);
+  if (result.min_distance > 0.0) return std::max(0.0, result.min_distance - tolerance);
+  fcl::CollisionRequestd creq(1, true);
+  fcl::CollisionResultd cres;
+  fcl::collide(&part, &obstacle, creq, cres);
+  if (cres.numContacts() > 0) {
+    result.nearest_points[0] = result.nearest_points[1] = cres.getContact(0).pos;
+  }
+  return 0.0;
+}
+
+}  // namespace
+
+struct CollisionWorld::Query {
+  const CollisionWorld& world;
+  ArmAt arm;
+  std::array<double, 3> radii;
+
+  Query(const CollisionWorld& w, const Vec2& q)
+      : world(w),
+        arm(make_arm(w, q)),
+        radii{w.arm_.link_radius[0], w.arm_.link_radius[1], w.arm_.tool_radius} {}
+
+  static ArmAt make_arm(const CollisionWorld& w, const Vec2& q) {
+    const JointPoints jp = joint_points(w.robot_, q);
+    return ArmAt{{fcl::CollisionObjectd(w.impl_->link1, capsule_pose(jp.shoulder, jp.elbow)),
+                  fcl::CollisionObjectd(w.impl_->link2, capsule_pose(jp.elbow, jp.tool)),
+                  fcl::CollisionObjectd(w.impl_->tool, at_point(jp.tool))},
+                 {std::pair{jp.shoulder, jp.elbow}, std::pair{jp.elbow, jp.tool},
+                  std::pair{jp.tool, jp.tool}},
+                 Eigen::Vector3d(jp.elbow.x(), jp.elbow.y(), 0.0),
+                 w.arm_.tool_radius <= w.arm_.link_radius[1] ? 2u : 3u};
+  }
+  // A part's distance to an obstacle's axis-aligned bounds: a lower bound on its exact distance,
+  // and the exact distance itself (when positive) for an axis-aligned box.
+  [[nodiscard]] double lower_bound(std::size_t p, std::size_t i) const {
+    // Less a picometre: the bounds' corners are rounded sums, as FCL's own frame transform is.
+    constexpr double kRounding = 1e-12;
+    return segment_box_distance(arm.axes[p].first, arm.axes[p].second,
+                                world.obstacles_[i].bounds) -
+           radii[p] - kRounding;
+  }
+  [[nodiscard]] bool exact_from_bounds(std::size_t i) const { return world.impl_->exact_box[i]; }
+  // Whether the arm is wholly inside the closed mesh i, given that no part touches it: the arm
+  // is connected, so one of its points tells which side it is on.
+  [[nodiscard]] bool inside(std::size_t i) const {
+    const Obstacle& o = world.obstacles_[i];
+    return o.spec.kind == ObstacleKind::kMesh && o.closed && o.bounds.contains(arm.probe) &&
+           point_inside_mesh(o.surface, arm.probe);
+  }
+};
+
 Clearance CollisionWorld::clearance(const Vec2& q, double tolerance, double enough) const {
   Clearance best;
   best.distance = std::numeric_limits<double>::infinity();
   best.obstacle = obstacles_.size();
   if (obstacles_.empty()) return best;
-  const JointPoints jp = joint_points(robot_, q);
-  fcl::Transform3d tool_pose = fcl::Transform3d::Identity();
-  tool_pose.translation() = Eigen::Vector3d(jp.tool.x(), jp.tool.y(), 0.0);
-  const std::array<fcl::CollisionObjectd, 3> parts = {
-      fcl::CollisionObjectd(impl_->link1, capsule_pose(jp.shoulder, jp.elbow)),
-      fcl::CollisionObjectd(impl_->link2, capsule_pose(jp.elbow, jp.tool)),
-      fcl::CollisionObjectd(impl_->tool, tool_pose)};
-  const Eigen::Vector3d probe(jp.elbow.x(), jp.elbow.y(), 0.0);
-  // A part's distance to an obstacle's axis-aligned bounds is a lower bound on its exact
-  // distance (exact for an axis-aligned box), so pairs that cannot beat the best so far, or that
-  // are `enough` away, skip FCL.
-  const std::array<std::pair<Vec2, Vec2>, 3> axes = {
-      std::pair{jp.shoulder, jp.elbow}, std::pair{jp.elbow, jp.tool}, std::pair{jp.tool, jp.tool}};
-  const std::array<double, 3> radii = {arm_.link_radius[0], arm_.link_radius[1], arm_.tool_radius};
-  const auto lower_bound = [&](std::size_t p, std::size_t i) {
-    return segment_box_distance(axes[p].first, axes[p].second, obstacles_[i].bounds) - radii[p];
+  const Query query(*this, q);
+  const auto keep = [&](double d, std::size_t i, std::size_t p, const Eigen::Vector3d& arm_point,
+                        const Eigen::Vector3d& obstacle_point, bool inside) {
+    if (!(d < best.distance)) return;
+    best.distance = d;
+    best.obstacle = i;
+    best.part = static_cast<ArmPart>(p);
+    best.arm_point = arm_point;
+    best.obstacle_point = obstacle_point;
+    best.inside = inside;
   };
-  // The tool sphere lies inside link 2's capsule when it is no larger (it is centred on the
-  // capsule's end), so it can never be nearer than link 2: one FCL query less per obstacle.
-  const std::size_t part_count =
-      arm_.tool_radius <= arm_.link_radius[1] ? parts.size() - 1 : parts.size();
-  // Obstacles nearest first by their boxes' lower bounds, so that the pruning below skips more.
-  std::array<std::pair<double, std::size_t>, 16> order_small;
-  std::vector<std::pair<double, std::size_t>> order_large;
-  std::pair<double, std::size_t>* order = order_small.data();
-  if (obstacles_.size() > order_small.size()) {
-    order_large.resize(obstacles_.size());
-    order = order_large.data();
-  }
-  for (std::size_t i = 0; i < obstacles_.size(); ++i) {
+  const Eigen::Vector3d unknown = Eigen::Vector3d::Constant(std::nan(""));
+  const auto obstacle_bound = [&](std::size_t i) {
     double lower = std::numeric_limits<double>::infinity();
-    for (std::size_t p = 0; p < part_count; ++p) lower = std::min(lower, lower_bound(p, i));
-    order[i] = {lower, i};
-  }
-  std::sort(order, order + obstacles_.size());
-  for (std::size_t rank = 0; rank < obstacles_.size(); ++rank) {
-    const std::size_t i = order[rank].second;
+    for (std::size_t p = 0; p < query.arm.count; ++p) lower = std::min(lower, query.lower_bound(p, i));
+    return lower;
+  };
+  nearest_first(obstacles_.size(), obstacle_bound, [&](std::size_t i) {
     double obstacle_min = std::numeric_limits<double>::infinity();
-    for (std::size_t p = 0; p < part_count; ++p) {
-      const double lower = lower_bound(p, i);
-      if (lower > 0.0 && (lower >= best.distance || lower >= enough)) {
+    for (std::size_t p = 0; p < query.arm.count; ++p) {
+      const double lower = query.lower_bound(p, i);
+      // Pairs that cannot beat the best so far, or that are `enough` away, skip FCL; with a
+      // tolerance (the planner's checks, which ask for no contact points) so does an
+      // axis-aligned box, whose bound is exact.
+      if (lower > 0.0 && (lower >= best.distance || lower >= enough ||
+                          (tolerance > 0.0 && query.exact_from_bounds(i)))) {
         obstacle_min = std::min(obstacle_min, lower);
-        if (lower < best.distance) {  // only a bound: no contact to name but the pair
-          best.distance = lower;
-          best.obstacle = i;
-          best.part = static_cast<ArmPart>(p);
-          best.arm_point = best.obstacle_point = Eigen::Vector3d::Constant(std::nan(""));
-          best.inside = false;
-        }
+        keep(lower, i, p, unknown, unknown, false);  // no contact to name but the pair
         continue;
       }
-      fcl::DistanceRequestd request(true, false, 0.0, tolerance,
-                                    tolerance > 0.0 ? 0.01 * tolerance : 1e-9, fcl::GST_INDEP);
       fcl::DistanceResultd result;
-      fcl::distance(&parts[p], impl_->objects[i].get(), request, result);
-      double d = std::max(0.0, result.min_distance - tolerance);
-      if (result.min_distance <= 0.0) {
-        // GJK's distance is not defined in contact; make sure of it with a collision query.
-        fcl::CollisionRequestd creq(1, true);
-        fcl::CollisionResultd cres;
-        fcl::collide(&parts[p], impl_->objects[i].get(), creq, cres);
-        d = 0.0;
-        if (cres.numContacts() > 0) {
-          result.nearest_points[0] = result.nearest_points[1] = cres.getContact(0).pos;
-        }
+      const double d =
+          fcl_distance(query.arm.parts[p], *impl_->objects[i], tolerance, result);
+      obstacle_min = std::min(obstacle_min, d);
+      keep(d, i, p, result.nearest_points[0], result.nearest_points[1], false);
+    }
+    if (obstacle_min > 0.0 && query.inside(i)) {
+      keep(-obstacle_min, i, 0, query.arm.probe, query.arm.probe, true);
+    }
+  });
+  return best;
+}
+
+CollisionWorld::PartRates CollisionWorld::part_rates(const Vec2& dq) const {
+  const double a = std::abs(dq[0]), b = std::abs(dq[1]);
+  const double outer = a * robot_.reach() + b * robot_.l2;
+  return {a * robot_.l1, outer, outer};
+}
+
+CollisionWorld::PartRates CollisionWorld::part_rates_per_radian() const {
+  const double outer = std::hypot(robot_.reach(), robot_.l2);
+  return {robot_.l1, outer, outer};
+}
+
+double CollisionWorld::free_advance(const Vec2& q, const PartRates& rates, double level,
+                                    double tolerance, double horizon) const {
+  constexpr double kInf = std::numeric_limits<double>::infinity();
+  if (obstacles_.empty()) return kInf;
+  const Query query(*this, q);
+  // The advancement a distance d of part p allows.
+  const auto advance = [&](std::size_t p, double d) {
+    if (d < level) return -kInf;
+    return rates[p] > 0.0 ? (d - level) / rates[p] : kInf;
+  };
+  double best = kInf;
+  const auto obstacle_bound = [&](std::size_t i) {
+    double lower = kInf;
+    for (std::size_t p = 0; p < query.arm.count; ++p) {
+      lower = std::min(lower, advance(p, query.lower_bound(p, i)));
+    }
+    return lower;
+  };
+  nearest_first(obstacles_.size(), obstacle_bound, [&](std::size_t i) {
+    if (best < 0.0) return;
+    double obstacle_min = kInf;
+    for (std::size_t p = 0; p < query.arm.count; ++p) {
+      const double lower = query.lower_bound(p, i);
+      double d = lower;
+      // An axis-aligned box's bound is exact; a pair whose bound already allows the best
+      // advancement so far, or the horizon, needs no more.
+      if (!(lower > 0.0 && (query.exact_from_bounds(i) ||
+                            advance(p, lower) >= std::min(best, horizon)))) {
+        fcl::DistanceResultd result;
+        d = fcl_distance(query.arm.parts[p], *impl_->objects[i], tolerance, result);
       }
       obstacle_min = std::min(obstacle_min, d);
-      if (d < best.distance) {
-        best.distance = d;
-        best.obstacle = i;
-        best.part = static_cast<ArmPart>(p);
-        best.arm_point = result.nearest_points[0];
-        best.obstacle_point = result.nearest_points[1];
-        best.inside = false;
-      }
+      best = std::min(best, advance(p, d));
     }
-    // A surface does not report an arm wholly inside it: the arm is connected, so if it does not
-    // touch the surface one of its points tells which side it is on.
-    const Obstacle& o = obstacles_[i];
-    if (o.spec.kind == ObstacleKind::kMesh && o.closed && obstacle_min > 0.0 &&
-        o.bounds.contains(probe) && point_inside_mesh(o.surface, probe)) {
-      if (-obstacle_min < best.distance) {
-        best.distance = -obstacle_min;
-        best.obstacle = i;
-        best.part = ArmPart::kLink1;
-        best.arm_point = probe;
-        best.obstacle_point = probe;
-        best.inside = true;
-      }
-    }
-  }
+    if (obstacle_min > 0.0 && query.inside(i)) best = -kInf;
+  });
   return best;
 }
 

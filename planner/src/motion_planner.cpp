@@ -77,44 +77,69 @@ class ClearanceMotionValidator : public ob::MotionValidator {
       : ob::MotionValidator(si), world_(world) {}
 
   bool checkMotion(const ob::State* s1, const ob::State* s2) const override {
-    std::pair<ob::State*, double> last{nullptr, 0.0};
-    return checkMotion(s1, s2, last);
+    double prefix = 0.0;
+    if (cover(to_vec(s1), to_vec(s2), prefix)) {
+      ++valid_;
+      return true;
+    }
+    ++invalid_;
+    return false;
   }
 
   bool checkMotion(const ob::State* s1, const ob::State* s2,
                    std::pair<ob::State*, double>& last_valid) const override {
-    const Vec2 a = to_vec(s1), b = to_vec(s2);
-    const double sweep = world_.sweep_bound(b - a);
-    const double margin = world_.arm().margin;
-    const double min_step = min_advance(world_);
-    double t = 0.0;
-    while (true) {
-      // Clearance enough to cover the rest of the motion in one step needs no exact query.
-      const double enough = margin + min_step + sweep * (1.0 - t);
-      const double c = world_.clearance(a + t * (b - a), check_tolerance(world_), enough).distance;
-      if (c - margin < min_step) {
-        fail(s1, s2, t, last_valid);
-        return false;
-      }
-      if (sweep <= 0.0) {
-        ++valid_;
-        return true;
-      }
-      t += (c - margin) / sweep;
-      if (t >= 1.0) {
-        // The end state must itself be valid (a planner asks for motions into unchecked states).
-        const double ce = world_.clearance(b, check_tolerance(world_), margin + min_step).distance;
-        if (ce - margin < min_step) {
-          fail(s1, s2, 1.0 - (ce > margin ? (ce - margin) / sweep : 0.0), last_valid);
-          return false;
-        }
-        ++valid_;
-        return true;
-      }
+    double prefix = 0.0;
+    if (cover(to_vec(s1), to_vec(s2), prefix)) {
+      ++valid_;
+      return true;
     }
+    fail(s1, s2, prefix, last_valid);
+    return false;
   }
 
  private:
+  // Conservative advancement over the motion a + t (b - a), t in [0, 1]. A check at t, where
+  // each part keeps its clearance d_p, vouches for every t' with |t' - t| <= min over parts of
+  // (d_p - margin) / rate_p (CollisionWorld::free_advance; each part by its own bound: link 1
+  // only turns about the shoulder). The end state is checked first, for validity (a planner asks
+  // for motions into unchecked states): clearance >= margin + min_step. Then the stretches not
+  // yet vouched for are checked at their midpoints, breadth first (so a motion through an
+  // obstacle fails after few checks), until none is left. Every check must vouch for at least the
+  // step a clearance of margin + min_step would under the whole arm's bound, so a motion always
+  // makes progress; a check that does not fails the motion. `prefix`: how far from a the motion
+  // is vouched for when it fails.
+  bool cover(const Vec2& a, const Vec2& b, double& prefix) const {
+    const double margin = world_.arm().margin, min_step = min_advance(world_);
+    const Vec2 dq = b - a;
+    const CollisionWorld::PartRates rates = world_.part_rates(dq);
+    const double sweep = world_.sweep_bound(dq);
+    const double min_t = sweep > 0.0 ? min_step / sweep : 0.0;
+    const double tol = check_tolerance(world_);
+    prefix = 0.0;
+    // At level margin + min_step a non-negative advancement is the validity of b, and what it
+    // allows is vouched for at the margin as well.
+    const double end = world_.free_advance(b, rates, margin + min_step, tol, 1.0);
+    if (!(end >= 0.0)) return false;
+    std::vector<std::pair<double, double>> gaps;  // closed stretches [lo, hi], in check order
+    if (end < 1.0) gaps.emplace_back(0.0, 1.0 - end);
+    for (std::size_t k = 0; k < gaps.size(); ++k) {
+      const auto [lo, hi] = gaps[k];
+      const double mid = 0.5 * (lo + hi), half = 0.5 * (hi - lo);
+      const double step = world_.free_advance(a + mid * dq, rates, margin, tol, std::max(half, min_t));
+      if (!(step >= min_t)) {
+        // Vouched for from a: up to the first stretch still open (gaps are disjoint; those
+        // from index k on are the open ones).
+        prefix = 1.0;
+        for (std::size_t j = k; j < gaps.size(); ++j) prefix = std::min(prefix, gaps[j].first);
+        return false;
+      }
+      if (step >= half) continue;
+      gaps.emplace_back(lo, mid - step);
+      gaps.emplace_back(mid + step, hi);
+    }
+    return true;
+  }
+
   void fail(const ob::State* s1, const ob::State* s2, double t,
             std::pair<ob::State*, double>& last_valid) const {
     ++invalid_;
@@ -280,19 +305,17 @@ double displacement_per_radian(const CollisionWorld& world) {
   return std::hypot(world.sweep_bound(Vec2(1.0, 0.0)), world.sweep_bound(Vec2(0.0, 1.0)));
 }
 
-// Whether the arc of `blend` keeps blend_level everywhere: conservative advancement along it
-// (from a point of clearance c the next check is (c - level) / K of arc length further).
+// Whether the arc of `blend` keeps blend_level everywhere: conservative advancement along it,
+// each part by its own bound per radian of joint-space arc length.
 bool blend_is_clear(const CollisionWorld& world, const BlendedPath& rounded,
-                    const BlendedPath::Blend& blend) {
-  const double level = blend_level(world);
-  const double k = displacement_per_radian(world);
-  const double min_step = min_advance(world) / k;
+                    const BlendedPath::Blend& blend, double level) {
+  const CollisionWorld::PartRates rates = world.part_rates_per_radian();
+  const double min_step = min_advance(world) / displacement_per_radian(world);
   for (double s = blend.s0;;) {
-    const double enough = level + min_step * k + k * (blend.s1 - s);
-    const double c =
-        world.clearance(rounded.evaluate(s).p, check_tolerance(world), enough).distance;
-    const double step = (c - level) / k;
-    if (step < min_step) return false;
+    const double step = world.free_advance(rounded.evaluate(s).p, rates, level,
+                                           check_tolerance(world),
+                                           std::max(blend.s1 - s, min_step));
+    if (!(step >= min_step)) return false;
     if (s >= blend.s1) return true;
     s = std::min(blend.s1, s + step);
   }
@@ -301,8 +324,10 @@ bool blend_is_clear(const CollisionWorld& world, const BlendedPath& rounded,
 // Corner reach for every vertex of `path`: as far as each arc stays clear (halving from half the
 // shorter leg), at least what the vertex's own clearance guarantees: every arc point is within
 // the reach of its vertex, so (c_vertex - level) / K keeps the level without a check.
+// `arc_level` is the clearance the arcs are checked for (blend_level unless a test asks for
+// less); the guaranteed reach always keeps blend_level.
 std::vector<double> clear_corner_reach(const CollisionWorld& world, const std::vector<Vec2>& path,
-                                       std::vector<double>& guaranteed) {
+                                       std::vector<double>& guaranteed, double arc_level) {
   const std::size_t n = path.size();
   const double level = blend_level(world);
   const double k = displacement_per_radian(world);
@@ -321,7 +346,10 @@ std::vector<double> clear_corner_reach(const CollisionWorld& world, const std::v
     const BlendedPath rounded(path, 1e3, {}, reach);
     bool changed = false;
     for (const BlendedPath::Blend& b : rounded.blends()) {
-      if (reach[b.vertex] <= guaranteed[b.vertex] || blend_is_clear(world, rounded, b)) continue;
+      if (reach[b.vertex] <= guaranteed[b.vertex] ||
+          blend_is_clear(world, rounded, b, arc_level)) {
+        continue;
+      }
       reach[b.vertex] = std::max(guaranteed[b.vertex], 0.5 * b.reach);
       changed = true;
     }
@@ -341,7 +369,8 @@ std::optional<AutoPlannedTrajectory> near_optimal_and_recheck(const CollisionWor
                                                               const AutoPlanOptions& opt) {
   std::vector<double> guaranteed;
   JointPathOptions shape;
-  shape.corner_reach = clear_corner_reach(world, path, guaranteed);
+  shape.corner_reach =
+      clear_corner_reach(world, path, guaranteed, opt.corner_clearance.value_or(blend_level(world)));
   AutoPlannedTrajectory out;
   // Corners are rounded no less than this before they are kept sharp [rad], knots no denser.
   constexpr double kMinReach = 1e-4;
@@ -390,6 +419,21 @@ AutoPlannedTrajectory time_and_recheck(const CollisionWorld& world, const std::v
     return std::move(*fast);
   }
   return waypoint_spline_and_recheck(world, path, timing, opt);
+}
+
+// A lower bound on the duration of any trajectory from rest at `a` to rest at `b` within the
+// joint velocity and acceleration limits: each joint must cover its own distance, at best
+// accelerating and braking at its limit (with a hair of slack for the limits' rounding).
+double rest_to_rest_bound(const RobotParams& robot, const Vec2& a, const Vec2& b) {
+  constexpr double kSlack = 1.0 + 1e-6;
+  double bound = 0.0;
+  for (int j = 0; j < 2; ++j) {
+    const double d = std::abs(b[j] - a[j]);
+    const double v = kSlack * robot.qd_max[j], acc = kSlack * robot.qdd_max[j];
+    const double t = d >= v * v / acc ? d / v + v / acc : 2.0 * std::sqrt(d / acc);
+    bound = std::max(bound, t);
+  }
+  return bound;
 }
 
 }  // namespace
@@ -455,6 +499,9 @@ AutoPlannedTrajectory plan_joint_around_obstacles(const CollisionWorld& world, c
   if (!(opt.recheck_step > 0.0)) {
     throw Error(ErrorKind::InvalidRequest, "time", "the re-check step must be > 0 s");
   }
+  if (opt.corner_clearance && !(*opt.corner_clearance >= 0.0)) {
+    throw Error(ErrorKind::InvalidRequest, "corner_clearance", "the corner clearance must be >= 0 m");
+  }
   const double needed = world.arm().margin + min_advance(world);
   const RobotParams& robot = world.robot();
   if (!within_joint_limits(robot, start)) {
@@ -482,6 +529,7 @@ AutoPlannedTrajectory plan_joint_around_obstacles(const CollisionWorld& world, c
   std::size_t best_goal = 0;
   double planning_time = 0.0;
   std::size_t vertices = 0;
+  std::size_t tried = 0;
   for (std::size_t i = 0; i < free_goals.size(); ++i) {
     const double share = 0.9 / static_cast<double>(free_goals.size());
     prog.report(0.05 + share * static_cast<double>(i), "planning (" + std::string(to_string(opt.planner)) + ")");
@@ -492,6 +540,12 @@ AutoPlannedTrajectory plan_joint_around_obstacles(const CollisionWorld& world, c
     double budget = opt.time_limit / static_cast<double>(free_goals.size());
     if (best) budget = std::min(opt.time_limit - planning_time, std::max(0.05, 3.0 * planning_time));
     if (budget <= 0.0) break;
+    // A goal that no trajectory within the joint limits could reach sooner than the best one
+    // found is not planned for: it could not be kept.
+    if (best && rest_to_rest_bound(robot, start, free_goals[i]) >= best->planned.report.duration) {
+      continue;
+    }
+    ++tried;
     {
       const std::lock_guard lock(ompl_mutex());
       ompl::msg::setLogLevel(ompl::msg::LOG_NONE);
@@ -523,7 +577,7 @@ AutoPlannedTrajectory plan_joint_around_obstacles(const CollisionWorld& world, c
   best->report.planner = opt.planner;
   best->report.planning_time = planning_time;
   best->report.path_vertices = vertices;
-  best->report.goals_tried = free_goals.size();
+  best->report.goals_tried = tried;
   best->report.total_time = seconds_since(t0);
   prog.report(1.0, "done");
   return std::move(*best);

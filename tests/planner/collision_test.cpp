@@ -1,13 +1,15 @@
 // Collision geometry: clearance of the arm's capsules against primitives and meshes compared with
 // hand-computed (closed-form) distances, a mesh against the same primitive (second method), the
 // inside-a-closed-mesh case, the margin boundary, every mesh format with its triangle count, and
-// broken meshes refused with the file named.
+// broken meshes refused with the file named; the per-part conservative advancement against the
+// closed form and against dense sampling of the motion (brute force).
 #include "armop/planner/collision.hpp"
 
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <filesystem>
+#include <random>
 
 #include "test_meshes.hpp"
 
@@ -24,6 +26,17 @@ ObstacleSpec box_at(const Eigen::Vector3d& size, const Eigen::Vector3d& pos) {
   s.kind = ObstacleKind::kBox;
   s.box = size;
   s.position = pos;
+  return s;
+}
+
+// A box written as an ASCII STL file `name`.stl under `dir`, and its obstacle (at the origin).
+ObstacleSpec stl_box(const std::filesystem::path& dir, const std::string& name,
+                     const test::BoxCorners& corners) {
+  test::write_box_stl_ascii(dir / (name + ".stl"), corners);
+  ObstacleSpec s;
+  s.name = name;
+  s.kind = ObstacleKind::kMesh;
+  s.mesh_path = (dir / (name + ".stl")).string();
   return s;
 }
 
@@ -99,12 +112,8 @@ TEST(Collision, PenetrationIsZeroClearanceAndNamesThePart) {
 }
 
 TEST(Collision, MeshBoxEqualsPrimitiveBoxSecondMethod) {
-  const auto dir = test::mesh_scratch_dir("collision_mesh_box");
-  test::write_box_stl_ascii(dir / "box.stl", test::BoxCorners(0.2, 0.1, 0.3));
-  ObstacleSpec mesh;
-  mesh.name = "mesh";
-  mesh.kind = ObstacleKind::kMesh;
-  mesh.mesh_path = (dir / "box.stl").string();
+  ObstacleSpec mesh =
+      stl_box(test::mesh_scratch_dir("collision_mesh_box"), "mesh", test::BoxCorners(0.2, 0.1, 0.3));
   const ObstacleSpec prim = box_at({0.2, 0.1, 0.3}, {0.3, 0.55, 0.05});
   mesh.position = prim.position;
   for (const Vec2& q : {kHorizontal, Vec2(-1.0, 0.6), Vec2(-0.3, -1.2), Vec2(0.4, 1.0)}) {
@@ -232,6 +241,114 @@ TEST(Collision, SlabCrossSectionOfABoxIsItsFootprint) {
   // Shift the box out of the slab: nothing left.
   for (auto& v : m.vertices) v.z() += 0.7;
   EXPECT_TRUE(slab_cross_section(m, 0.1).empty());
+}
+
+TEST(Collision, AxisAlignedBoxWithToleranceIsTheClosedFormWithoutFcl) {
+  // The same box as above: with a tolerance (the planner's checks) its distance comes from its
+  // bounds, exactly the closed form, not a tolerance below it.
+  std::vector<Obstacle> obstacles{make_obstacle(box_at({0.2, 0.2, 0.2}, {0.5, 0.6, 0.0}))};
+  const CollisionWorld world(RobotParams{}, {}, std::move(obstacles));
+  EXPECT_NEAR(world.clearance(kHorizontal, 0.0005).distance, 0.155, 1e-9);
+  // Turned, it is FCL's again: a lower bound within the tolerance.
+  ObstacleSpec turned = box_at({0.2, 0.2, 0.2}, {0.5, 0.6, 0.0});
+  turned.rpy_deg = {0.0, 0.0, 10.0};
+  const CollisionWorld turned_world(RobotParams{}, {}, {make_obstacle(turned)});
+  const double exact = turned_world.clearance(kHorizontal).distance;
+  const double bounded = turned_world.clearance(kHorizontal, 0.0005).distance;
+  EXPECT_LE(bounded, exact);
+  EXPECT_GE(bounded, exact - 0.0005 - 1e-9);
+}
+
+TEST(Collision, FreeAdvanceIsTheClosedFormPerPart) {
+  // Box above the horizontal arm: link 1 (0.1562 m away) and link 2 (0.155 m) see it; the tool
+  // sphere lies inside link 2's capsule. Per unit of the motion link 1 moves |dq1| l1, link 2
+  // |dq1| (l1 + l2) + |dq2| l2.
+  std::vector<Obstacle> obstacles{make_obstacle(box_at({0.2, 0.2, 0.2}, {0.5, 0.6, 0.0}))};
+  const CollisionWorld world(RobotParams{}, {}, std::move(obstacles));
+  const double l1 = 0.35, l2 = 0.4136, level = 0.01;
+  const double d1 = std::hypot(0.05, 0.2) - 0.05, d2 = 0.155;
+  const auto rates_elbow = world.part_rates(Vec2(0.0, 1.0));
+  EXPECT_NEAR(rates_elbow[0], 0.0, 1e-15);
+  EXPECT_NEAR(rates_elbow[1], l2, 1e-12);
+  // Only the elbow turns: link 1 stays put, link 2 decides.
+  EXPECT_NEAR(world.free_advance(kHorizontal, rates_elbow, level, 0.0, 1e9), (d2 - level) / l2, 1e-9);
+  // The shoulder turns: link 2's bound (0.7636 per radian) is the tighter one.
+  const auto rates_shoulder = world.part_rates(Vec2(1.0, 0.0));
+  EXPECT_NEAR(world.free_advance(kHorizontal, rates_shoulder, level, 0.0, 1e9),
+              std::min((d1 - level) / l1, (d2 - level) / (l1 + l2)), 1e-9);
+  // Per radian of any joint-space curve.
+  const auto per_radian = world.part_rates_per_radian();
+  EXPECT_NEAR(per_radian[0], l1, 1e-12);
+  EXPECT_NEAR(per_radian[1], std::hypot(l1 + l2, l2), 1e-12);
+  // A horizon below the advancement: at least the horizon, whatever was pruned.
+  EXPECT_GE(world.free_advance(kHorizontal, rates_elbow, level, 0.0, 0.01), 0.01);
+  // Closer than the level, or no motion.
+  EXPECT_LT(world.free_advance(kHorizontal, rates_elbow, 0.2, 0.0, 1e9), 0.0);
+  EXPECT_EQ(world.free_advance(kHorizontal, world.part_rates(Vec2::Zero()), level, 0.0, 1e9),
+            std::numeric_limits<double>::infinity());
+  // Inside a closed mesh: negative whatever the distances.
+  const ObstacleSpec room = stl_box(test::mesh_scratch_dir("collision_advance_inside"), "room",
+                                    test::BoxCorners(4.0, 4.0, 4.0));
+  const CollisionWorld inside(RobotParams{}, {}, {make_obstacle(room)});
+  EXPECT_LT(inside.free_advance(kHorizontal, rates_elbow, level, 0.0, 1e9), 0.0);
+}
+
+TEST(Collision, FreeAdvanceKeepsTheLevelAlongRandomMotionsBruteForce) {
+  // Seeded random configurations and straight joint-space motions among a mesh, a turned box,
+  // an axis-aligned box, a sphere and a cylinder: every configuration the advancement vouches
+  // for, sampled every 1e-3 of the motion (and its last point), keeps the level by the exact
+  // clearance; with a horizon the result is the same below it and at least the horizon above.
+  ObstacleSpec mesh = stl_box(test::mesh_scratch_dir("collision_advance_random"), "block",
+                              test::BoxCorners(0.12, 0.2, 0.3));
+  mesh.position = {0.45, 0.55, 0.0};
+  mesh.rpy_deg = {0.0, 20.0, 35.0};
+  ObstacleSpec turned = box_at({0.1, 0.3, 0.2}, {-0.45, 0.35, 0.0});
+  turned.rpy_deg = {0.0, 0.0, 25.0};
+  ObstacleSpec ball;
+  ball.name = "ball";
+  ball.kind = ObstacleKind::kSphere;
+  ball.radius = 0.07;
+  ball.position = {0.1, 1.0, 0.03};
+  ObstacleSpec post;
+  post.name = "post";
+  post.kind = ObstacleKind::kCylinder;
+  post.radius = 0.04;
+  post.length = 0.3;
+  post.position = {0.4, -0.2, 0.0};
+  std::vector<Obstacle> obstacles;
+  for (const ObstacleSpec& s : {mesh, turned, box_at({0.06, 0.4, 0.2}, {-0.2, -0.3, 0.0}), ball, post}) {
+    obstacles.push_back(make_obstacle(s));
+  }
+  const RobotParams robot;
+  const CollisionWorld world(robot, {}, std::move(obstacles));
+  std::mt19937 rng(20261218);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  const double level = 0.01;
+  int vouched = 0;
+  for (int trial = 0; trial < 200; ++trial) {
+    const Vec2 q(robot.q_min[0] + u(rng) * (robot.q_max[0] - robot.q_min[0]),
+                 robot.q_min[1] + u(rng) * (robot.q_max[1] - robot.q_min[1]));
+    const Vec2 dq(u(rng) - 0.5, u(rng) - 0.5);
+    const auto rates = world.part_rates(dq);
+    const double tolerance = trial % 2 == 0 ? 0.0 : 0.0005;
+    const double free = world.free_advance(q, rates, level, tolerance, 1e9);
+    if (!(free >= 0.0)) {
+      EXPECT_LT(world.clearance(q).distance, level + tolerance + 1e-12) << trial;
+      continue;
+    }
+    ++vouched;
+    const double reach = std::min(free, 2.0);
+    for (double t = 0.0;; t = std::min(reach, t + 1e-3)) {
+      ASSERT_GE(world.clearance(q + t * dq).distance, level - 1e-12) << trial << " t " << t;
+      if (t >= reach) break;
+    }
+    for (double horizon : {0.5 * free, 2.0 * free}) {
+      const double pruned = world.free_advance(q, rates, level, tolerance, horizon);
+      if (free < horizon) EXPECT_NEAR(pruned, free, 1e-12) << trial;
+      else EXPECT_GE(pruned, horizon) << trial;
+    }
+  }
+  EXPECT_GE(vouched, 100);
 }
 
 }  // namespace

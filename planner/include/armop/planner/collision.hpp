@@ -149,12 +149,37 @@ class CollisionWorld {
   /// straight joint-space segment from q to q + dq: |dq1| (l1 + l2 + r) + |dq2| (l2 + r), r the
   /// largest radius. Clearance is 1-Lipschitz in that displacement.
   [[nodiscard]] double sweep_bound(const Vec2& dq) const;
+  /// Per-part bounds for conservative advancement: how far [m] the axis of link 1, the axis of
+  /// link 2 and the tool centre move at most, per unit of the motion's parameter. A capsule's
+  /// distance to an obstacle is its axis segment's distance minus its radius (and a sphere's its
+  /// centre's), so each part's clearance is 1-Lipschitz in its own axis displacement, which is
+  /// smaller than the whole arm's (link 1 only turns about the shoulder).
+  using PartRates = std::array<double, 3>;
+  /// For the straight joint-space motion q + u dq, u in [0, 1]: link 1 |dq1| l1, link 2 and the
+  /// tool |dq1| (l1 + l2) + |dq2| l2.
+  [[nodiscard]] PartRates part_rates(const Vec2& dq) const;
+  /// For any joint-space curve parameterised by its arc length [rad]: the Euclidean norms of the
+  /// coefficients above (Cauchy-Schwarz), so a curve of length L moves part p by at most
+  /// rates[p] L.
+  [[nodiscard]] PartRates part_rates_per_radian() const;
+  /// Conservative advancement: a lower bound on how far (in the motion's parameter) the arm can
+  /// move from q with every part keeping a clearance of at least `level` [m], given the parts'
+  /// displacement rates: min over parts and obstacles of (distance - level) / rate, from lower
+  /// bounds on the distances (FCL with `tolerance` as in clearance(); an axis-aligned box
+  /// exactly, without FCL). Below `horizon` the value is that minimum; pairs whose cheap lower
+  /// bound (the part's distance to the obstacle's axis-aligned bounds) already allows `horizon`
+  /// are not queried, so a larger result only says ">= horizon". Negative when a part at q is
+  /// closer than `level`, or the arm is inside a closed mesh; +inf without obstacles (or with
+  /// all rates 0 and the level kept).
+  [[nodiscard]] double free_advance(const Vec2& q, const PartRates& rates, double level,
+                                    double tolerance, double horizon) const;
   /// A sentence naming the contact: "link 2 touches obstacle 'shelf' at (x, y, z) mm (clearance
   /// 4.2 mm < margin 10.0 mm)".
   [[nodiscard]] std::string describe(const Clearance& c) const;
 
  private:
   struct Impl;
+  struct Query;  ///< one configuration's parts, bounds and FCL objects (collision.cpp)
   RobotParams robot_;
   ArmCollisionGeometry arm_;
   std::vector<Obstacle> obstacles_;

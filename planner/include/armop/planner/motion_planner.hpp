@@ -4,18 +4,24 @@
 //
 // 1. OMPL problem: a RealVectorStateSpace over the joint limits; a state is valid when its
 //    clearance (CollisionWorld) is at least margin + margin / 10; a motion (straight in joint
-//    space) is checked by conservative advancement: from a state of clearance c the next check is
-//    where the arm's sweep bound (CollisionWorld::sweep_bound: |dq1| (reach + r) + |dq2| (l2 + r))
-//    reaches c - margin, so no point of the arm comes closer than the margin anywhere between
-//    checks, however thin an obstacle is. Exact solutions only.
+//    space) is checked by conservative advancement per part (CollisionWorld::free_advance: a
+//    check where each part keeps clearance d_p vouches for the stretch within (d_p - margin) /
+//    rate_p of it, link 1 moving |dq1| l1 per unit, link 2 and the tool |dq1| (l1 + l2) +
+//    |dq2| l2): the end state first (its validity), then the stretches not yet vouched for at
+//    their midpoints, breadth first, so no point of the arm comes closer than the margin
+//    anywhere between checks, however thin an obstacle is. Exact solutions only.
 // 2. The path is shortcut and its redundant vertices removed (PathSimplifier, a fixed sequence of
 //    passes so that a seed gives the same result).
-// 3. Timing: plan_joint_waypoints (a C2 spline through the vertices, limits of the scene).
+// 3. Timing: plan_joint_path (corners rounded by arcs as far as they keep 1.05 x the margin,
+//    TOPP-RA, a C2 spline fitted to it); the waypoint spline through the vertices as the fallback.
 // 4. Re-check of the timed trajectory with the same advancement in time (the speed of any arm
 //    point is at most qd1 (reach + r) + qd2 (l2 + r)), never more than `recheck_step` apart: a
-//    spline leaves its waypoints' corridor, so where the trajectory comes closer than the margin,
-//    the midpoints of the polyline's segments around that time are added as waypoints (the
-//    polyline itself keeps the margin) and the path is timed again, until it is clean.
+//    spline leaves its path's corridor, so where the trajectory comes closer than the margin,
+//    the corner nearest to it is rounded less (or the spline's knots made denser) and the path
+//    timed again, until it is clean (the fallback: the midpoints of the polyline's segments
+//    around that time added as waypoints).
+// 5. Cartesian goals: both elbow branches; a branch no trajectory within the joint limits could
+//    reach sooner than the best one found (each joint rest to rest at its limits) is skipped.
 //
 // Seeding: OMPL's random numbers come from one process-wide seed; calls are serialised by a mutex
 // and each reseeds, so the same inputs and seed give the same plan (except with optimising
@@ -46,6 +52,11 @@ struct AutoPlanOptions {
   std::uint32_t seed = 1;
   double recheck_step = 0.001;  ///< [s] the longest step of the trajectory re-check, > 0
   int max_recheck_rounds = 40;  ///< waypoint insertions before giving up
+  /// The clearance [m] the rounded corners are sized for (checked along each arc); unset: 1.05 x
+  /// the margin. Less than the margin lets the arcs cut into it, so that the re-check has to
+  /// repair the timed trajectory (rounding the corners less): for testing that repair. The reach
+  /// a corner keeps whatever happens is still sized for 1.05 x the margin.
+  std::optional<double> corner_clearance;
 };
 
 /// The closest approach along a timed trajectory.
@@ -74,6 +85,8 @@ struct AutoPlanReport {
   int recheck_rounds = 0;
   TrajectoryClearance clearance;  ///< of the final trajectory
   std::optional<Elbow> goal_elbow;  ///< Cartesian goals: the branch kept
+  /// Goals planned for: a goal no trajectory within the joint limits could reach sooner than
+  /// the best so far (rest to rest, each joint at its limits) is skipped.
   std::size_t goals_tried = 0;
 };
 
