@@ -52,7 +52,8 @@ FeedForwardController::FeedForwardController(const RobotParams& model, Trajector
 }
 
 StepStatus FeedForwardController::step(const JointState& meas, ControlTick& out) {
-  const auto& s = traj_.samples[sample_index(meas.t, traj_.dt, traj_.samples.size())];
+  // The sample of the time the input acts (a camera frame is meas.age old).
+  const auto& s = traj_.samples[sample_index(meas.t + meas.age, traj_.dt, traj_.samples.size())];
   out = ControlTick{};
   out.u = saturate(s.u_ff, u_max_);
   out.constrained = out.u != s.u_ff;
@@ -103,7 +104,8 @@ void PidController::reset() {
 StepStatus PidController::step(const JointState& meas, ControlTick& out) {
   out = ControlTick{};
   if (!finite(meas)) return StepStatus::Error;
-  const auto& s = traj_.samples[sample_index(meas.t, traj_.dt, traj_.samples.size())];
+  // The reference of the time the input acts; the measurement itself is not predicted forward.
+  const auto& s = traj_.samples[sample_index(meas.t + meas.age, traj_.dt, traj_.samples.size())];
   // The integral of the first sample spans one nominal period, as it always has.
   const double h = elapsed_since(started_, t_prev_, meas.t, traj_.dt);
   pid_law(cfg_, u_max_, s, meas, h, integral_, out);

@@ -70,6 +70,7 @@ void CameraFeedbackConfig::validate() const {
   timing.validate();
   fusion.validate();
   if (!(max_period > 0.0)) bad("camera feedback max_period [s]", max_period, "> 0");
+  if (!(max_blind > 0.0) || std::isnan(max_blind)) bad("camera max_blind [s]", max_blind, "> 0");
   if (mode == FeedbackMode::Encoder) {
     throw std::invalid_argument("camera feedback: mode encoder needs no camera (use the plant)");
   }
@@ -278,7 +279,8 @@ RobotStatus CameraFeedback::read_state(JointState& out) {
   }
   if (!lost && have_good_) {
     out = last_;
-    stats_.max_frame_age = std::max(stats_.max_frame_age, enc.t - last_.t);
+    out.age = enc.t - last_.t;
+    stats_.max_frame_age = std::max(stats_.max_frame_age, out.age);
     return RobotStatus::Ok;
   }
   // No measurement: the scene's policy.
@@ -288,8 +290,18 @@ RobotStatus CameraFeedback::read_state(JointState& out) {
     return RobotStatus::Fault;
   }
   if (cfg_.on_lost == LostFramePolicy::Hold && have_good_) {
+    const double blind = enc.t - last_.t;
+    if (blind > cfg_.max_blind) {
+      std::snprintf(fault_, sizeof fault_,
+                    "camera: blind for %.0f ms, longer than max_blind %.0f ms (%s)", blind * 1e3,
+                    cfg_.max_blind * 1e3,
+                    stats_.last_lost_reason[0] != '\0' ? stats_.last_lost_reason : "no measurement");
+      return RobotStatus::Fault;
+    }
     ++stats_.held;
+    stats_.max_blind = std::max(stats_.max_blind, blind);
     out = last_;
+    out.age = blind;
     return RobotStatus::Ok;
   }
   // Encoders (or Hold before any measurement: there is nothing to hold yet).

@@ -1,6 +1,7 @@
 #include "armop/control/estimator.hpp"
 
 #include <Eigen/Cholesky>
+#include <algorithm>
 #include <cmath>
 #include <sstream>
 #include <stdexcept>
@@ -76,19 +77,29 @@ void StateEstimator::predict(const Vec2& u, const Mat4& A_d, const Mat42& B_d, d
   }
   if (!(h > 0.0)) return;  // a repeated or out-of-order stamp: nothing has passed
   const Vec2 u_eff = cfg_.disturbance ? Vec2(u + d_) : u;
-  propagate_mean(u_eff, h, static_cast<int>(std::ceil(h / cfg_.max_substep - 1e-9)));
+  propagate_mean(u_eff, h, std::max(1, static_cast<int>(std::ceil(h / cfg_.max_substep - 1e-9))));
   propagate_covariance(A_d, B_d, h / dt_);
 }
 
 void StateEstimator::propagate_mean(const Vec2& u_eff, double span, int substeps) {
+  rk4(x_, u_eff, span, substeps);
+}
+
+void StateEstimator::rk4(Vec4& x, const Vec2& u_eff, double span, int substeps) const {
   const double h = span / substeps;
   for (int i = 0; i < substeps; ++i) {
-    const Vec4 k1 = state_derivative(model_, x_, u_eff);
-    const Vec4 k2 = state_derivative(model_, x_ + 0.5 * h * k1, u_eff);
-    const Vec4 k3 = state_derivative(model_, x_ + 0.5 * h * k2, u_eff);
-    const Vec4 k4 = state_derivative(model_, x_ + h * k3, u_eff);
-    x_ += h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
+    const Vec4 k1 = state_derivative(model_, x, u_eff);
+    const Vec4 k2 = state_derivative(model_, x + 0.5 * h * k1, u_eff);
+    const Vec4 k3 = state_derivative(model_, x + 0.5 * h * k2, u_eff);
+    const Vec4 k4 = state_derivative(model_, x + h * k3, u_eff);
+    x += h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
   }
+}
+
+void StateEstimator::integrate(Vec4& x, const Vec2& u, double h) const {
+  if (!(h > 0.0)) return;
+  const Vec2 u_eff = cfg_.disturbance ? Vec2(u + d_) : u;
+  rk4(x, u_eff, h, std::max(1, static_cast<int>(std::ceil(h / cfg_.max_substep - 1e-9))));
 }
 
 void StateEstimator::propagate_covariance(const Mat4& A_d, const Mat42& B_d, double scale) {

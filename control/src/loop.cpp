@@ -197,7 +197,8 @@ LoopStatus LoopRunner::tick(Controller* idle, const std::stop_token& stop) {
 
   RunSegment& seg = program_->segments[segment_];
   if (!segment_started_) {
-    segment_t0_ = meas_.t;
+    // The segment starts when its first input acts: now (a camera frame is meas_.age old).
+    segment_t0_ = meas_.t + meas_.age;
     segment_started_ = true;
     phase_ = seg.phase;
   }
@@ -207,7 +208,8 @@ LoopStatus LoopRunner::tick(Controller* idle, const std::stop_token& stop) {
   ControlTick tick;
   const StepStatus status = seg.controller->step(meas, tick);
   const double t_stepped = clock_.now();
-  const TrajectorySample& s = samples[sample_index(meas.t, seg.trajectory.dt, samples.size())];
+  const TrajectorySample& s =
+      samples[sample_index(meas.t + meas.age, seg.trajectory.dt, samples.size())];
 
   RunLogRow row;
   row.t = s.t;

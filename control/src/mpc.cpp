@@ -146,6 +146,47 @@ void MpcController::reset() {
   plan_k_ = 0;
   stats_ = MpcStats{};
   solver_.reset_warm_start();
+  inputs_head_ = inputs_count_ = 0;
+  u_initial_ = u_prev_;
+  t_prev_ = t_now_ = 0.0;
+}
+
+void MpcController::push_input(double t, const Vec2& u) {
+  if (inputs_count_ == inputs_.size()) {
+    inputs_head_ = (inputs_head_ + 1) % inputs_.size();
+    --inputs_count_;
+  }
+  inputs_[(inputs_head_ + inputs_count_) % inputs_.size()] = AppliedInput{t, u};
+  ++inputs_count_;
+}
+
+Vec2 MpcController::input_at(double t) const {
+  for (std::size_t i = inputs_count_; i-- > 0;) {
+    const AppliedInput& a = inputs_[(inputs_head_ + i) % inputs_.size()];
+    if (a.t <= t) return a.u;
+  }
+  // Before the ring's oldest entry: u(-1) when the ring still holds the run's first input,
+  // else the oldest input kept.
+  if (inputs_count_ < inputs_.size() || inputs_count_ == 0) return u_initial_;
+  return inputs_[inputs_head_].u;
+}
+
+template <class Fn>
+void MpcController::for_inputs(double t0, double t1, Fn&& f) const {
+  double t = t0;
+  while (t < t1) {
+    // The next switch after t: the oldest ring entry later than t.
+    double next = t1;
+    for (std::size_t i = 0; i < inputs_count_; ++i) {
+      const AppliedInput& a = inputs_[(inputs_head_ + i) % inputs_.size()];
+      if (a.t > t) {
+        next = std::min(next, a.t);
+        break;
+      }
+    }
+    f(input_at(t), next - t);
+    t = next;
+  }
 }
 
 std::size_t MpcController::stage_sample(std::size_t k, int j) const {
@@ -294,23 +335,35 @@ StepStatus MpcController::step(const JointState& meas, ControlTick& out) {
   if (!meas.q.allFinite() || !meas.qd.allFinite() || !std::isfinite(meas.t)) {
     return StepStatus::Error;
   }
-  const std::size_t k = sample_index(meas.t, cfg_.dt, ltv_.size());
+  if (!std::isfinite(meas.age) || meas.age < 0.0) return StepStatus::Error;
+  // The input computed now acts from t_now on: the sample to track and the prediction's start.
+  const double t_now = meas.t + meas.age;
+  const std::size_t k = sample_index(t_now, cfg_.dt, ltv_.size());
 
   Vec4 y;
   y << meas.q, meas.qd;
   const bool estimating = cfg_.state_source == StateSource::Kalman || cfg_.offset_free;
-  if (estimating) {
+  const bool fresh = !started_ || meas.t > t_prev_;  // else a repeated (held) or older frame
+  if (estimating && fresh) {
     if (!started_) {
       est_.reset(y);
     } else {
-      // One prediction per call, over the time since the last measurement, with the input of
-      // the last call (held since then).
+      // The time update over [t_prev, meas.t] with the inputs that acted there (one piece, the
+      // previous input, when measurements are not delayed), then the measurement.
       const LtvSample& prev = ltv_.at(last_k_);
-      est_.predict(u_prev_, prev.A_d, prev.B_d, meas.t - t_prev_);
+      for_inputs(t_prev_, meas.t, [&](const Vec2& u, double h) {
+        if (h > 0.0) est_.predict(u, prev.A_d, prev.B_d, h);
+      });
       est_.update(meas);
     }
   }
+  if (fresh) t_prev_ = meas.t;
+  // The state at t_now: the estimate (or the raw measurement) at its time carried forward.
   x_used_ = cfg_.state_source == StateSource::Kalman ? est_.state() : y;
+  const double t_from = cfg_.state_source == StateSource::Kalman ? t_prev_ : meas.t;
+  if (t_now > t_from) {
+    for_inputs(t_from, t_now, [&](const Vec2& u, double h) { est_.integrate(x_used_, u, h); });
+  }
   if (estimating && cfg_.estimator.disturbance) {
     out.has_disturbance = true;
     out.disturbance = est_.disturbance();
@@ -376,7 +429,8 @@ StepStatus MpcController::step(const JointState& meas, ControlTick& out) {
   out.u = u;
   u_prev_ = u;
   last_k_ = k;
-  t_prev_ = meas.t;
+  t_now_ = t_now;
+  push_input(t_now, u);
   started_ = true;
   return result;
 }

@@ -96,6 +96,7 @@ server:
 camera:
   source: synthetic          # synthetic | v4l2:DEV | aravis:NAME | file:GLOB | gst:PIPELINE
   on_lost: hold              # a lost or ambiguous marker: hold | encoders | stop
+  max_blind: 0.25            # hold: longest run on the prediction of the last frame [s], then a safe stop
   markers:                   # orange circles, 4 cm (paper Section 5.1)
     diameter: 0.04           # [m]
     plane_offset: 0.06       # marker plane in front of the joint plane [m]

@@ -1,6 +1,7 @@
 #include "armop/server/vision_feedback.hpp"
 
 #include <cstdio>
+#include <cstring>
 
 #include "armop/model/error.hpp"
 #include "armop/vision/camera_setup.hpp"
@@ -77,15 +78,20 @@ VisionFeedback make_vision_feedback(const Scene& scene, control::SimulatedRobot&
   cfg.timing.exposure = setup.synthetic.exposure;
   cfg.timing.latency = setup.synthetic.latency;
   cfg.on_lost = lost_policy(setup.on_lost);
+  cfg.max_blind = setup.max_blind;
   cfg.max_period = max_period;
   VisionFeedback v;
   v.camera = std::make_unique<SyntheticJointCamera>(setup, scene.robot);
   v.backend = std::make_unique<control::CameraFeedback>(robot, *v.camera, cfg);
-  char buf[160];
+  char buf[200];
   std::snprintf(buf, sizeof buf, "synthetic camera %dx%d at %.0f fps, latency %.1f ms, on_lost %s",
                 setup.model.intrinsics.width, setup.model.intrinsics.height,
                 setup.synthetic.frame_rate, setup.synthetic.latency * 1e3,
                 control::to_string(cfg.on_lost));
+  if (cfg.on_lost == control::LostFramePolicy::Hold) {
+    const std::size_t n = std::strlen(buf);
+    std::snprintf(buf + n, sizeof buf - n, " (max_blind %.0f ms)", cfg.max_blind * 1e3);
+  }
   v.description = buf;
   return v;
 }

@@ -20,10 +20,12 @@ namespace {
 constexpr double kDeg = M_PI / 180.0;
 
 // Sees the middle of the blur (the mean of the link angles at exposure start and end) plus seeded
-// Gaussian noise; velocity by eq. 34 differences; loses every frame from `lose_from` on.
+// Gaussian noise; velocity by eq. 34 differences; loses every frame after the first `lose_from`
+// shots (up to shot `lose_to`, when given).
 class FakeCamera final : public JointCamera {
  public:
-  explicit FakeCamera(double noise = 0.0, int lose_from = -1) : noise_(noise), lose_from_(lose_from) {}
+  explicit FakeCamera(double noise = 0.0, int lose_from = -1, int lose_to = -1)
+      : noise_(noise), lose_from_(lose_from), lose_to_(lose_to) {}
   CameraShot shoot(const Vec2& q_start, const Vec2& q_end, double t_mid, double exposure,
                    const Vec2* predicted) override {
     ++shots;
@@ -31,7 +33,7 @@ class FakeCamera final : public JointCamera {
     stamps.push_back(t_mid);
     if (predicted != nullptr) ++predicted_shots;
     CameraShot s;
-    if (lose_from_ >= 0 && shots > lose_from_) {
+    if (lose_from_ >= 0 && shots > lose_from_ && (lose_to_ < 0 || shots <= lose_to_)) {
       s.reason = "marker 3 lost";
       return s;
     }
@@ -50,7 +52,7 @@ class FakeCamera final : public JointCamera {
 
  private:
   double noise_;
-  int lose_from_;
+  int lose_from_, lose_to_;
   std::mt19937_64 rng_{7};
   std::normal_distribution<double> gauss_{0.0, 1.0};
   bool have_ = false;
@@ -250,6 +252,32 @@ TEST(CameraFeedback, EncoderPolicyCompletesOnTheEncodersAndHoldRepeatsTheLastFra
   EXPECT_GT(hold.stats.held, 0u);
 }
 
+// Hold runs on the MPC's forward prediction of the last frame, for at most max_blind: 20 lost
+// samples (0.4 s blind) end the run in a safe stop naming the bound and the frame's reason; 8
+// (0.16 s) are held and the run completes on track.
+TEST(CameraFeedback, HoldLongerThanMaxBlindEndsInASafeStopNamingIt) {
+  CameraFeedbackConfig cfg;
+  cfg.on_lost = LostFramePolicy::Hold;
+  cfg.max_blind = 0.25;
+  FakeCamera blind(0.0, 100, 120);
+  const RunOutcome r = run_scenario2(PlantConfig{}, cfg, blind);
+  EXPECT_EQ(r.status, LoopStatus::Faulted);
+  EXPECT_NE(r.reason.find("longer than max_blind 250 ms"), std::string::npos) << r.reason;
+  EXPECT_NE(r.reason.find("marker 3 lost"), std::string::npos) << r.reason;
+  // Held while within the bound (samples 101..112: up to 0.24 s + the frame's age), then stopped.
+  EXPECT_GE(r.stats.held, 11u);
+  EXPECT_LE(r.stats.held, 13u);
+  EXPECT_LE(r.stats.max_blind, 0.25);
+
+  FakeCamera brief(0.0, 100, 108);
+  const RunOutcome ok = run_scenario2(PlantConfig{}, cfg, brief);
+  ASSERT_EQ(ok.status, LoopStatus::Completed) << ok.reason;
+  EXPECT_EQ(ok.stats.held, 8u);
+  EXPECT_GT(ok.stats.max_blind, 0.16);
+  EXPECT_LT(ok.stats.max_blind, 0.25);
+  EXPECT_LT(ok.max_true_error, 0.005);
+}
+
 TEST(CameraFeedback, RefusesEncoderModeAndImplausibleTiming) {
   SimulatedRobot robot(RobotParams{}, PlantConfig{});
   FakeCamera cam;
@@ -258,6 +286,9 @@ TEST(CameraFeedback, RefusesEncoderModeAndImplausibleTiming) {
   EXPECT_THROW(CameraFeedback(robot, cam, cfg), std::invalid_argument);
   cfg.mode = FeedbackMode::Vision;
   cfg.timing.exposure = 0.01;  // longer than the frame period
+  EXPECT_THROW(CameraFeedback(robot, cam, cfg), std::invalid_argument);
+  cfg.timing = CameraTiming{};
+  cfg.max_blind = 0.0;
   EXPECT_THROW(CameraFeedback(robot, cam, cfg), std::invalid_argument);
   EXPECT_EQ(parse_feedback_mode("fused"), FeedbackMode::Fused);
   EXPECT_FALSE(parse_feedback_mode("sonar").has_value());

@@ -105,6 +105,38 @@ TEST(CliVisionFeedback, FusedRemovesTheJointOffsetErrorThatEncodersLeave) {
   EXPECT_LE(fused.true_max_mm, 2.0);
 }
 
+// All three markers covered (a dark rectangle over the whole image) for `seconds` from t = 3 s.
+std::string scene_occluded(const fs::path& dir, double seconds) {
+  const fs::path p = dir / ("occluded-" + std::to_string(static_cast<int>(seconds * 1000)) + ".yaml");
+  std::ofstream(p) << "extends: " << kSceneDir << "/scene.yaml\nname: occluded\ncamera:\n"
+                   << "  on_lost: hold\n  max_blind: 0.25\n  synthetic:\n"
+                   << "    occlusion: {rect: [0, 0, 1936, 1216], from: 3.0, to: " << 3.0 + seconds
+                   << "}\n";
+  return p.string();
+}
+
+TEST(CliVisionFeedback, HoldBlindLongerThanMaxBlindEndsInASafeStopWithTheReason) {
+  const fs::path dir = test::scratch_dir("vision_blind");
+  const std::string traj = plan_scenario2(dir);
+  const std::string log = (dir / "blind.csv").string();
+  const auto r = run_armop("simulate --scene " + scene_occluded(dir, 0.5) + " --traj " + traj +
+                               " --feedback vision --out " + log,
+                           dir);
+  EXPECT_EQ(r.exit_code, 1) << r.out << r.err;
+  EXPECT_NE(r.out.find("STOPPED: camera: blind for"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("longer than max_blind 250 ms"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("max_blind 250 ms"), std::string::npos) << r.out;
+
+  // 0.1 s covered: held on the prediction, found again, completed on track.
+  const auto ok = run_armop("simulate --scene " + scene_occluded(dir, 0.1) + " --traj " + traj +
+                                " --feedback vision --out " + log,
+                            dir);
+  EXPECT_EQ(ok.exit_code, 0) << ok.out << ok.err;
+  const Figures f = parse(ok.out);
+  EXPECT_GT(f.lost, 3u);
+  EXPECT_LE(f.true_max_mm, 10.0) << ok.out;
+}
+
 TEST(CliVisionFeedback, UnknownFeedbackIsUsageNamingTheModes) {
   const fs::path dir = test::scratch_dir("vision_usage");
   const std::string traj = plan_scenario2(dir);

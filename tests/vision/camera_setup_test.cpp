@@ -26,6 +26,7 @@ TEST(CameraSetup, EmptySectionIsTheSyntheticDefaultCamera) {
   const CameraSetup c = parse("camera: {}\n");
   EXPECT_EQ(c.source, "synthetic");
   EXPECT_EQ(c.on_lost, LostMarkerPolicy::Hold);
+  EXPECT_EQ(c.max_blind, 0.25);
   EXPECT_EQ(c.markers.diameter, 0.04);
   EXPECT_FALSE(c.plane_homography);
   EXPECT_EQ(c.model.intrinsics.fx, default_camera_model().intrinsics.fx);
@@ -37,6 +38,7 @@ TEST(CameraSetup, EveryKeyIsRead) {
       "camera:\n"
       "  source: file:/data/run/*.png\n"
       "  on_lost: encoders\n"
+      "  max_blind: 0.1\n"
       "  markers:\n"
       "    diameter: 0.05\n"
       "    plane_offset: 0.07\n"
@@ -52,6 +54,7 @@ TEST(CameraSetup, EveryKeyIsRead) {
       "    occlusion: {marker: 3, from: 1.5, to: 2.5}\n");
   EXPECT_EQ(c.source, "file:/data/run/*.png");
   EXPECT_EQ(c.on_lost, LostMarkerPolicy::Encoders);
+  EXPECT_EQ(c.max_blind, 0.1);
   EXPECT_EQ(c.markers.diameter, 0.05);
   EXPECT_EQ(c.markers.plane_offset, 0.07);
   EXPECT_EQ(c.markers.offsets[2], Vec2(-0.03, 0.01));
@@ -91,6 +94,8 @@ TEST(CameraSetup, ErrorsNameTheKey) {
             std::string::npos)
       << error_of("camera:\n  calibration: none.yaml\n");
   EXPECT_NE(error_of("camera:\n  on_lost: panic\n").find("camera.on_lost"), std::string::npos);
+  EXPECT_NE(error_of("camera:\n  max_blind: 0\n").find("camera.max_blind"), std::string::npos);
+  EXPECT_NE(error_of("camera:\n  max_blind: 60\n").find("camera.max_blind"), std::string::npos);
   EXPECT_NE(error_of("camera:\n  source: usb0\n").find("camera.source"), std::string::npos);
   EXPECT_NE(error_of("camera:\n  markers: {diamter: 0.04}\n").find("camera.markers.diamter: unknown key"),
             std::string::npos);

@@ -96,7 +96,8 @@ const char* to_string(LostMarkerPolicy policy) {
 }
 
 CameraSetup load_camera_setup(const ConfigNode& n, const std::string& scene_dir) {
-  n.expect_only({"calibration", "markers", "synthetic", "source", "on_lost", "plane_homography"});
+  n.expect_only({"calibration", "markers", "synthetic", "source", "on_lost", "max_blind",
+                 "plane_homography"});
   CameraSetup c;
   if (n.has("plane_homography")) {
     if (n.has("calibration")) {
@@ -140,6 +141,8 @@ CameraSetup load_camera_setup(const ConfigNode& n, const std::string& scene_dir)
   c.on_lost = lost == "encoders" ? LostMarkerPolicy::Encoders
               : lost == "stop"   ? LostMarkerPolicy::Stop
                                  : LostMarkerPolicy::Hold;
+  c.max_blind = n.positive_or("max_blind", c.max_blind);
+  if (!(c.max_blind <= 10.0)) n.fail("max_blind", "expected 0 < max_blind <= 10 s");
   return c;
 }
 

@@ -13,13 +13,14 @@
 // with the loop would).
 //
 // Latency: a frame is 5 to 11 ms old when read (latency plus up to one frame period) and is
-// handed stamped with its exposure time. The MPC's estimator must treat the camera as what it
-// is (camera_estimator(): noisier angles than an encoder's, velocities barely trusted, so that
-// its model and the commanded currents supply them): with the encoder's noise settings a perfect
+// handed stamped with its exposure time, its age (read time - exposure) in JointState::age; the
+// MPC predicts forward over the age with its model and the inputs it applied since (mpc.hpp).
+// A held frame keeps its stamp and grows older, so the controller runs on that prediction, for
+// at most max_blind. The MPC's estimator must treat the camera as what it is
+// (camera_estimator(): noisier angles than an encoder's, velocities barely trusted, so that its
+// model and the commanded currents supply them): with the encoder's noise settings a perfect
 // camera with eq. 34 velocities at 5 ms latency loses the test's 20 ms MPC (383 mm), with them it
-// tracks scenario 2 within 3 mm. A Smith predictor (each measurement integrated to the read
-// time with the controller's model under the commanded currents) was tried and measured worse:
-// near stiction the model's friction moves the arm the plant's holds.
+// tracks scenario 2 within 3 mm.
 //
 // The camera itself (rendering, marker detection, angles, velocity) is behind JointCamera: vision/
 // implements it (server/src/vision_feedback.cpp), tests use a fake. Nothing here allocates or
@@ -46,7 +47,8 @@ std::optional<FeedbackMode> parse_feedback_mode(std::string_view text);
 /// What vision feedback does with a frame that gives no measurement (marker lost, ambiguous).
 /// Fused feedback always goes on with the encoders and keeps its offset estimate.
 enum class LostFramePolicy {
-  Hold,      ///< hand the controller the last good measurement again (its stamp unchanged)
+  Hold,      ///< hand the controller the last good measurement again (its stamp unchanged, its
+             ///< age the time since: the MPC predicts forward over it), for at most max_blind
   Encoders,  ///< hand it the encoder reading of this sample
   Stop,      ///< fault: the loop brings the arm to a safe stop and names the frame's reason
 };
@@ -148,6 +150,10 @@ struct CameraFeedbackConfig {
   FeedbackMode mode = FeedbackMode::Vision;  ///< Vision or Fused (Encoder: no decorator needed)
   CameraTiming timing;
   LostFramePolicy on_lost = LostFramePolicy::Hold;
+  /// Hold: the longest the controller may go on without a new measurement, from the exposure of
+  /// the last good frame to now [s]. Beyond it read_state() faults ("camera: blind for ... ms,
+  /// longer than max_blind ...: <the frame's reason>") and the loop brings the arm to a safe stop.
+  double max_blind = 0.25;
   FusionConfig fusion;
   /// The longest loop period the decorator serves [s]: sizes the history rings.
   double max_period = 0.2;
@@ -167,6 +173,7 @@ struct CameraFeedbackStats {
   /// Max |q_camera - q_true(t_exp)| per joint [rad] (ground truth: the camera's own error).
   Vec2 max_abs_camera_error = Vec2::Zero();
   double max_frame_age = 0.0;  ///< read time - exposure time, worst sample [s]
+  double max_blind = 0.0;      ///< longest a held measurement was handed on (Hold) [s]
   Vec2 offset = Vec2::Zero();  ///< fused: the final estimate of q_true - q_encoder [rad]
   Vec2 correction = Vec2::Zero();  ///< fused: the correction last applied (rate-limited) [rad]
   int offset_updates = 0;

@@ -61,6 +61,10 @@ class StateEstimator {
   void predict(const Vec2& u, const Mat4& A_d, const Mat42& B_d, double h);
   /// Measurement update with the encoder reading. Allocation-free.
   void update(const JointState& meas);
+  /// The mean alone carried forward: x integrated over h [s] >= 0 with the nonlinear model under
+  /// the input u [A] plus the estimated disturbance (RK4, substeps <= max_substep), the filter
+  /// itself untouched. For predicting past the last measurement. Allocation-free.
+  void integrate(Vec4& x, const Vec2& u, double h) const;
 
   /// Estimated state x = [q; qd] [rad, rad/s].
   const Vec4& state() const { return x_; }
@@ -82,6 +86,7 @@ class StateEstimator {
   int substeps_ = 1;
 
   void propagate_mean(const Vec2& u_eff, double span, int substeps);
+  void rk4(Vec4& x, const Vec2& u_eff, double span, int substeps) const;
   void propagate_covariance(const Mat4& A_d, const Mat42& B_d, double scale);
 };
 

@@ -27,6 +27,16 @@
 // set, warm-started with the previous working set shifted by one stage). The applied input is
 // eq. 31: u(k) = u_ref(k) + du(k-1) + z_0.
 //
+// Latency (issue 12): a measurement is of time meas.t but handed over meas.age later (a camera
+// frame), and the input computed from it acts from t_now = meas.t + meas.age on. The estimator
+// lives at the measurement times: its time update from the previous measurement to meas.t uses the
+// inputs that really acted in between (a fixed ring of the inputs applied, each from the t_now of
+// its step), then the measurement updates it. The prediction then starts from that estimate
+// carried forward to t_now with the nonlinear model under the ring's inputs (and d_hat), and the
+// MPC tracks the sample nearest t_now. A repeated measurement (a held camera frame: same stamp,
+// larger age) updates nothing; the estimate is only carried further forward. With age 0 (encoders)
+// all of this is exactly the former one-step update.
+//
 // Fallback: when the QP is infeasible, hits its iteration limit or is rejected, the controller
 // applies the move its last successful plan scheduled for this sample (the previous solution
 // shifted), or, once that plan is used up, the previous input; saturated to the input box, and
@@ -36,6 +46,7 @@
 // horizon N) and throws std::invalid_argument on a bad configuration. reset() and step() are
 // allocation-free, except what an attached QpObserver does in its callback.
 #include <Eigen/Core>
+#include <array>
 #include <cstddef>
 #include <cstdint>
 #include <string>
@@ -197,8 +208,16 @@ class MpcController final : public Controller {
   const MpcConfig& config() const { return cfg_; }
   const LtvModel& ltv_model() const { return ltv_; }
   const MpcStats& stats() const { return stats_; }
-  /// State the last prediction started from (estimate or measurement) [rad, rad/s].
+  /// State the last prediction started from (estimate or measurement, carried forward over the
+  /// measurement's age) [rad, rad/s], at time prediction_time().
   const Vec4& state_used() const { return x_used_; }
+  /// When the last prediction started: meas.t + meas.age of the last step [s].
+  double prediction_time() const { return t_now_; }
+  /// The estimator's state at the last measurement it took (before the forward prediction).
+  const Vec4& estimate_at_measurement() const { return est_.state(); }
+  /// Inputs the controller keeps to predict over a measurement's age: the last kInputHistory.
+  /// Inputs older than the ring's oldest count as that one (ages beyond ~kInputHistory samples).
+  static constexpr std::size_t kInputHistory = 64;
   /// Disturbance estimate [A] (0 without the estimator's disturbance states).
   const Vec2& disturbance_estimate() const { return est_.disturbance(); }
   /// Dimensions of the QP: 2N variables, m general constraints.
@@ -233,6 +252,12 @@ class MpcController final : public Controller {
   void build_riccati_table();
   void shift_working_set();
   Vec2 fallback_input(std::size_t k) const;
+  // The input that acted at time t: the newest applied at or before t (ring), u(-1) before all.
+  Vec2 input_at(double t) const;
+  // Calls f(u, h) for each piece of [t0, t1] with one input acting (in time order).
+  template <class Fn>
+  void for_inputs(double t0, double t1, Fn&& f) const;
+  void push_input(double t, const Vec2& u);
 
   RobotParams model_;
   MpcConfig cfg_;
@@ -268,7 +293,15 @@ class MpcController final : public Controller {
   // Loop state.
   bool started_ = false;
   std::size_t last_k_ = 0;
-  double t_prev_ = 0.0;  // time of the previous measurement [s]
+  double t_prev_ = 0.0;  // time of the newest measurement the estimator took [s]
+  double t_now_ = 0.0;   // when the last step's input acts: meas.t + meas.age [s]
+  struct AppliedInput {
+    double t;  // acts from t on [s]
+    Vec2 u;    // [A]
+  };
+  std::array<AppliedInput, kInputHistory> inputs_{};
+  std::size_t inputs_head_ = 0, inputs_count_ = 0;
+  Vec2 u_initial_ = Vec2::Zero();  // u(-1): what acted before the first step
   Vec2 u_prev_ = Vec2::Zero();
   Vec4 x_used_ = Vec4::Zero();
   Eigen::VectorXd plan_;  // absolute inputs u(k_plan + j), j = 0..N-1 [A]

@@ -11,6 +11,10 @@ struct JointState {
   double t = 0.0;
   Vec2 q = Vec2::Zero();   ///< [rad]
   Vec2 qd = Vec2::Zero();  ///< [rad/s]
+  /// How old the measurement is when handed over [s] (>= 0): the input computed from it acts from
+  /// t + age on. 0 for encoders; a camera frame's latency (read time - exposure time), and a held
+  /// frame's whole blind time. Controllers predict forward over it (MpcController).
+  double age = 0.0;
 };
 
 enum class RobotStatus {

@@ -56,6 +56,9 @@ struct CameraSetup {
   SyntheticCameraConfig synthetic;
   std::string source = "synthetic";  ///< synthetic | v4l2:DEV | aravis:NAME | file:GLOB | gst:PIPELINE
   LostMarkerPolicy on_lost = LostMarkerPolicy::Hold;
+  /// `max_blind` [s]: under on_lost hold, the longest the loop may run on a held (predicted)
+  /// measurement, from the last good frame's exposure; beyond it the run ends in a safe stop.
+  double max_blind = 0.25;
   /// Undistorted image pixel (u, v, 1) -> world (x, y, 1) in z = 0: the scene's own
   /// `plane_homography`, or the calibration's when the scene names a calibration file. Empty when
   /// neither (what `armop template --snapshot` needs).
