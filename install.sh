@@ -12,6 +12,7 @@ packages=(
   libboost-serialization-dev libboost-filesystem-dev libboost-system-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   libaravis-dev libusb-1.0-0-dev aravis-tools
+  wrk jq
   chromium
 )
 # Node: a fresh Debian 12 has none (Debian's nodejs 18 + npm); a machine with its own Node (and
