@@ -1,7 +1,8 @@
 // OMPL planning around obstacles: a randomized property test (seeded layouts; every returned
 // trajectory checked independently of the planner's own re-check at 1 ms with the margin, its
 // limits and rests at both ends), reproducibility of a seed, the messages for a start or goal in
-// collision and for no path, and the re-check against a brute-force sampling.
+// collision and for no path, the re-check against a brute-force sampling, and the re-check's
+// repair of a timed trajectory that collides in round 0 (checked independently at 1 ms).
 #include "armop/planner/motion_planner.hpp"
 
 #include <gtest/gtest.h>
@@ -268,6 +269,48 @@ TEST(MotionPlanner, RecheckAgreesWithBruteForceSampling) {
   EXPECT_FALSE(c.clean);
   EXPECT_NEAR(c.t_first, first, 1.1e-3);
   EXPECT_LT(c.checks, static_cast<std::size_t>(p.spline.duration() / 1e-3) + 2);
+}
+
+TEST(MotionPlanner, RecheckRepairsATrajectoryThatCollidesInRoundZero) {
+  // Corners sized for a clearance of 0 (instead of 1.05 x the margin): the arcs cut into the
+  // margin, so the first timed trajectory collides and the re-check has to repair it (the
+  // corner nearest to the contact rounded less, or denser knots) until it is clean.
+  // A block below the shoulder to the right; the arm swings round it from one side to the other
+  // (a layout the random search of the property test above turned up).
+  const CollisionWorld world = world_of({box("block", {0.584, 0.052, 0.0}, {0.108, 0.183, 0.2})});
+  const Vec2 start(1.9545, 0.4244), goal(-2.2263, -2.2602);
+  AutoPlanOptions opt;
+  opt.seed = 3;
+  // With the corners sized for 1.05 x the margin (the default) round 0 is clean.
+  const AutoPlannedTrajectory plain = plan_joint_around_obstacles(world, start, {goal}, {}, opt);
+  EXPECT_EQ(plain.report.recheck_rounds, 0);
+  opt.corner_clearance = 0.0;
+  const AutoPlannedTrajectory p = plan_joint_around_obstacles(world, start, {goal}, {}, opt);
+  ASSERT_GE(p.report.recheck_rounds, 1) << "round 0 came out clean: nothing was repaired";
+  EXPECT_EQ(p.planned.report.method, TimingMethod::kNearOptimal);  // repaired, not the fallback
+  EXPECT_TRUE(p.report.clearance.clean);
+  // Independently, at 1 ms with the margin: clean, within the limits, at rest at both ends.
+  expect_clean_and_within_limits(world, p);
+  // The same polyline with every corner rounded as far as its legs allow does collide (checked
+  // at 1 ms, independently of the planner's re-check): the layout needs the repair.
+  std::vector<double> reach(p.joint_path.size(), 0.0);
+  for (std::size_t v = 1; v + 1 < p.joint_path.size(); ++v) {
+    reach[v] = 0.5 * std::min((p.joint_path[v] - p.joint_path[v - 1]).norm(),
+                              (p.joint_path[v + 1] - p.joint_path[v]).norm());
+  }
+  ASSERT_GE(p.joint_path.size(), 3u);
+  JointPathOptions shape;
+  shape.corner_reach = reach;
+  const PlannedTrajectory rounded = plan_joint_path(world.robot(), p.joint_path, shape, {});
+  double worst = 1e9;
+  Vec2 q, qd, qdd;
+  for (double t = 0.0; t <= rounded.spline.duration(); t += 0.001) {
+    rounded.spline.evaluate(t, q, qd, qdd);
+    worst = std::min(worst, world.clearance(q).distance);
+  }
+  EXPECT_LT(worst, world.arm().margin);
+  // Faster than stopping at every corner (the repair rounds the corners less, not away).
+  EXPECT_LT(p.planned.report.bound_ratio(), 1.0);
 }
 
 TEST(MotionPlanner, UnknownPlannerIsInvalidRequest) {
