@@ -211,7 +211,15 @@ bool PowerCubeDriver::collect(const char* what, bool tolerate_missing) {
 }
 
 bool PowerCubeDriver::refresh_watchdog_if_due(double now) {
-  if (!cfg_.watchdog || now - last_refresh_ < cfg_.watchdog_refresh) return true;
+  if (!cfg_.watchdog) return true;
+  // The next chance to refresh is the next current command, about one cycle (the time since the
+  // last command) from now: refresh now unless that chance still comes within watchdog_refresh.
+  // Waiting for `now - last_refresh_ >= watchdog_refresh` instead stretched the interval to the
+  // next cycle after it (60 ms of a 20 ms loop for 40 ms), leaving the modules' watchdog only
+  // 40 ms of its 100 ms for a late wake-up.
+  const double cycle = std::max(0.0, now - last_command_);
+  last_command_ = now;
+  if (now - last_refresh_ + cycle <= cfg_.watchdog_refresh + 1e-6) return true;
   last_refresh_ = now;
   return send(pc::broadcast(pc::cmd::kWatchdog));
 }
@@ -371,6 +379,7 @@ control::RobotStatus PowerCubeDriver::release() {
   fault_ = HardwareFault{};
   watchdog_fired_.store(false, std::memory_order_release);
   last_refresh_ = -1e9;
+  last_command_ = -1e9;
   enabled_ = true;
   return control::RobotStatus::Ok;
 }

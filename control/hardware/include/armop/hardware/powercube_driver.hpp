@@ -145,6 +145,7 @@ class PowerCubeDriver final : public control::RobotBackend {
   bool enabled_ = false;  // released: the modules take currents
   bool watchdog_started_ = false;
   double last_refresh_ = -1e9;
+  double last_command_ = -1e9;  // bus time of the last current command (refresh_watchdog_if_due)
   std::atomic<bool> watchdog_fired_{false};
 };
 
