@@ -5,6 +5,7 @@
 #include <stdexcept>
 #include <thread>
 
+#include "armop/control/qp_solver.hpp"
 #include "armop/model/dynamics.hpp"
 #include "armop/model/kinematics.hpp"
 
@@ -110,11 +111,32 @@ void LoopRunner::begin(RunProgram& program) {
   stop_reason_ = "";
   stopping_ = false;
   missed_streak_ = 0;
+  fallback_streak_ = 0;
+  detected_tick_ = halt_tick_ = UINT64_MAX;
   phase_ = program_ != nullptr ? program.segments.front().phase : RunPhase::Trajectory;
 }
 
+namespace {
+// Why a streak of controller fallbacks ended a run, from the last step's solver status.
+const char* fallback_reason(int qp_status) {
+  switch (static_cast<QpStatus>(qp_status)) {
+    case QpStatus::Infeasible:
+      return "controller fallback streak: the QP was infeasible";
+    case QpStatus::IterationLimit:
+      return "controller fallback streak: the QP hit its iteration limit";
+    default:
+      return "controller fallback streak: the QP was rejected";
+  }
+}
+}  // namespace
+
 LoopStatus LoopRunner::end_program(LoopStatus status, const char* reason, bool safe_stop) {
-  if (safe_stop) robot_.safe_stop();
+  const std::uint64_t now_tick = tick_ > 0 ? tick_ - 1 : 0;
+  if (status != LoopStatus::Completed && detected_tick_ == UINT64_MAX) detected_tick_ = now_tick;
+  if (safe_stop) {
+    robot_.safe_stop();
+    halt_tick_ = now_tick;
+  }
   stop_reason_ = reason;
   // A backend that can name its fault (after its stop sequence read why) says it better.
   if (status == LoopStatus::Faulted && robot_.fault_reason()[0] != '\0') {
@@ -126,6 +148,7 @@ LoopStatus LoopRunner::end_program(LoopStatus status, const char* reason, bool s
 }
 
 LoopStatus LoopRunner::begin_stop(LoopStatus status, const char* reason) {
+  if (status != LoopStatus::Completed) detected_tick_ = tick_ > 0 ? tick_ - 1 : 0;
   if (!(policy_.duration > 0.0)) {
     return end_program(status, reason, status != LoopStatus::Completed || policy_.stop_at_end);
   }
@@ -246,6 +269,7 @@ LoopStatus LoopRunner::tick(Controller* idle, const std::stop_token& stop) {
   LoopStatus result = LoopStatus::Running;
   const char* reason = nullptr;
   bool fault = false;
+  fallback_streak_ = status == StepStatus::Fallback ? fallback_streak_ + 1 : 0;
   if (status == StepStatus::Error) {
     reason = "controller error (non-finite state or input)";
     fault = true;
@@ -269,6 +293,9 @@ LoopStatus LoopRunner::tick(Controller* idle, const std::stop_token& stop) {
   if (fault) return end_program(LoopStatus::Faulted, reason, true);
   if (policy_.max_missed_deadlines > 0 && missed_streak_ >= policy_.max_missed_deadlines) {
     return begin_stop(LoopStatus::Stopped, "deadline-miss streak: the loop fell behind its period");
+  }
+  if (policy_.max_fallbacks > 0 && fallback_streak_ >= policy_.max_fallbacks) {
+    return begin_stop(LoopStatus::Stopped, fallback_reason(tick.qp_status));
   }
 
   ++segment_k_;

@@ -65,7 +65,8 @@ ServerSettings load_server(const ConfigNode& n) {
 }
 
 SafeStopSettings load_safe_stop(const ConfigNode& n) {
-  n.expect_only({"mode", "duration", "max_missed_deadlines", "joint_limit_margin_deg"});
+  n.expect_only(
+      {"mode", "duration", "max_missed_deadlines", "joint_limit_margin_deg", "max_fallbacks"});
   SafeStopSettings s;
   control::SafeStopPolicy& p = s.policy;
   p.mode = n.choice_or("mode", {"ramp", "hold"}, "ramp") == "hold" ? control::SafeStopPolicy::Mode::Hold
@@ -74,6 +75,8 @@ SafeStopSettings load_safe_stop(const ConfigNode& n) {
   if (p.duration < 0.0 || p.duration > 5.0) n.fail("duration", "expected 0 <= value <= 5 s");
   p.max_missed_deadlines = n.integer_or("max_missed_deadlines", p.max_missed_deadlines);
   if (p.max_missed_deadlines < 0) n.fail("max_missed_deadlines", "expected >= 0 (0: never)");
+  p.max_fallbacks = n.integer_or("max_fallbacks", p.max_fallbacks);
+  if (p.max_fallbacks < 0) n.fail("max_fallbacks", "expected >= 0 (0: never)");
   const double margin_deg = n.number_or("joint_limit_margin_deg", p.joint_limit_margin * 180.0 / M_PI);
   if (!(margin_deg < 45.0)) n.fail("joint_limit_margin_deg", "expected < 45 (negative: off)");
   p.joint_limit_margin = margin_deg * M_PI / 180.0;

@@ -90,6 +90,40 @@ class WallClock final : public LoopClock {
   double advanced_ = 0.0;  // plant time integrated since start() [s]
 };
 
+/// A loop starved of CPU (fault injection for tests and `armop`'s fault matrix): from tick `from`
+/// on, every wake-up comes `stall` [s] late. The wrapped clock paces as before; then the stall
+/// passes for the robot through `plant.advance(stall)` (a simulated plant integrates through it,
+/// or a simulated bus time jumps ahead) and the wake-up reports it as lateness, exactly as a
+/// thread that got the CPU late would see it. The period is the wrapped clock's.
+class StarvedClock final : public LoopClock {
+ public:
+  template <class Plant>
+  StarvedClock(LoopClock& inner, std::uint64_t from, double stall, Plant& plant)
+      : LoopClock(inner.period()),
+        inner_(inner),
+        from_(from),
+        stall_(stall),
+        plant_(&plant),
+        advance_([](void* p, double dt) { static_cast<Plant*>(p)->advance(dt); }) {}
+  void start() override { inner_.start(); }
+  double wait_for_tick(std::uint64_t k) override {
+    double lateness = inner_.wait_for_tick(k);
+    if (k >= from_ && stall_ > 0.0) {
+      advance_(plant_, stall_);
+      lateness += stall_;
+    }
+    return lateness;
+  }
+  double now() const override { return inner_.now(); }
+
+ private:
+  LoopClock& inner_;
+  std::uint64_t from_;
+  double stall_;
+  void* plant_;
+  void (*advance_)(void*, double);
+};
+
 /// Where samples go. Called on the loop's thread: implementations must not block or allocate.
 class SampleSink {
  public:
@@ -147,6 +181,10 @@ struct SafeStopPolicy {
   int max_missed_deadlines = 0;   ///< this many missed deadlines in a row stop the run; 0: never
   double joint_limit_margin = -1.0;  ///< [rad]: stop when q + qd dt comes this close; < 0: off
   bool stop_at_end = false;       ///< also halt (after the ramp/hold) at the trajectory's end
+  /// This many controller steps in a row that fell back (StepStatus::Fallback: the MPC's QP was
+  /// infeasible, hit its iteration limit or was rejected, and the rest of the last plan or the
+  /// previous input was applied instead) stop the run; the reason names the QP's status. 0: never.
+  int max_fallbacks = 0;
 };
 
 class LoopRunner {
@@ -176,6 +214,12 @@ class LoopRunner {
   const LoopTiming& timing() const { return timing_; }
   /// The clock's next tick index (ticks so far).
   std::uint64_t next_tick() const { return tick_; }
+  /// The tick (index, as next_tick() counts) in which the last program's stop condition was
+  /// detected (a fault, a stop request, a streak, a joint limit ahead), and the tick in which
+  /// the backend's safe_stop() ran (the halt; the ramp/hold of the policy lies between). Both
+  /// UINT64_MAX while nothing was detected since begin().
+  std::uint64_t stop_detected_tick() const { return detected_tick_; }
+  std::uint64_t halt_tick() const { return halt_tick_; }
 
   /// The safe-stop policy for the next programs (not during one).
   void set_safe_stop(const SafeStopPolicy& policy) { policy_ = policy; }
@@ -217,6 +261,8 @@ class LoopRunner {
   Vec2 stop_u0_ = Vec2::Zero();
   int stop_ticks_ = 0, stop_k_ = 0;
   int missed_streak_ = 0;
+  int fallback_streak_ = 0;
+  std::uint64_t detected_tick_ = UINT64_MAX, halt_tick_ = UINT64_MAX;
 };
 
 }  // namespace armop::control

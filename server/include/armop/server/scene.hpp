@@ -60,9 +60,9 @@ struct ServerSettings {
 
 /// How runs on the terminal (`armop run`) end (scene section `safe_stop:`): see
 /// control::SafeStopPolicy. Keys: mode (ramp | hold), duration [s], max_missed_deadlines,
-/// joint_limit_margin_deg; runs always halt at the end of their trajectory.
+/// joint_limit_margin_deg, max_fallbacks; runs always halt at the end of their trajectory.
 struct SafeStopSettings {
-  control::SafeStopPolicy policy{control::SafeStopPolicy::Mode::Ramp, 0.1, 5, 0.0174533, true};
+  control::SafeStopPolicy policy{control::SafeStopPolicy::Mode::Ramp, 0.1, 5, 0.0174533, true, 5};
 };
 
 struct Scene {
