@@ -231,6 +231,12 @@ bool CameraFeedback::measure_frame(std::int64_t n) {
     stats_.last_lost_reason = shot.reason;
     return false;
   }
+  if (std::isfinite(shot.t_frame) && shot.t_frame < t_mid - 0.5 * cfg_.timing.frame_period) {
+    // The camera handed an image exposed before the frame asked for: frozen (or replaying).
+    ++stats_.lost;
+    stats_.last_lost_reason = "camera frozen (no new frame)";
+    return false;
+  }
   ++stats_.frames;
   const Vec2 deviation = shot.q - q_enc;  // eq. 35
   stats_.max_abs_deviation = stats_.max_abs_deviation.cwiseMax(deviation.cwiseAbs());

@@ -27,6 +27,7 @@
 // blocks after construction.
 #include <array>
 #include <cstdint>
+#include <limits>
 #include <optional>
 #include <string_view>
 #include <vector>
@@ -69,6 +70,10 @@ struct CameraShot {
   Vec2 q = Vec2::Zero();   ///< TRUE link angles [rad] (valid when ok)
   Vec2 qd = Vec2::Zero();  ///< joint velocities [rad/s] from the camera's velocity estimator
   const char* reason = "";  ///< why not ok ("marker 3 lost"); a literal or the camera's own text
+  /// The middle of the exposure of the image measured, when the camera stamps its frames [s];
+  /// NaN: not stamped (taken to be the frame asked for). A stamp older than the frame asked for
+  /// is a frozen camera (the same image again): CameraFeedback counts it as lost.
+  double t_frame = std::numeric_limits<double>::quiet_NaN();
 };
 
 /// The loop's view of a camera measuring the arm. Allocation-free after the first shot.
