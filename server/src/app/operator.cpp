@@ -297,6 +297,9 @@ struct ActiveRun {
   std::unique_ptr<control::JointCamera> camera;
   std::unique_ptr<control::CameraFeedback> vision;
   std::string camera_description;
+  /// Why its samples could not be stored (the writer's; "" while they are): the writer then asks
+  /// the loop for a safe stop, since a run whose log cannot be kept must not go on.
+  std::string storage_error;
 };
 
 std::int64_t wall_ns() {
@@ -413,6 +416,9 @@ struct Operator::Impl {
   std::unique_ptr<ActiveRun> current;
   std::string last_stop_reason;
   std::map<std::string, double> run_max_e;  // live max e_ee per run id (writer)
+  /// Ends the store could not record (the disk full): the API answers them from here, so that a
+  /// stopped run does not show as running while the server lives (guarded by runs_mutex).
+  std::map<std::string, StoredRun> unrecorded_ends;
 
   // Plans.
   std::mutex plans_mutex;
@@ -844,7 +850,12 @@ void Operator::Impl::flush(ActiveRun* run, std::vector<RunLogRow>& rows, control
   try {
     store.append_samples(run->id, rows);
   } catch (const std::exception& e) {
-    // Storage trouble must not stop the robot or the stream; the run's end records it.
+    // The log cannot be kept (the disk full, an I/O error): the run stops safely (the loop's
+    // stop sequence, as for an operator's stop) and its end says why; the stream goes on.
+    if (run->storage_error.empty()) {
+      run->storage_error = e.what();
+      run->stop.request_stop();
+    }
     std::lock_guard<std::mutex> lock(runs_mutex);
     last_stop_reason = std::string("storing samples failed: ") + e.what();
   }
@@ -871,12 +882,28 @@ void Operator::Impl::record_end(const RunEnd& end, std::vector<RunLogRow>& rows)
   const control::RunSummary summary = control::finish_summary(metrics, end.status, end.reason);
   std::string outcome = control::to_string(end.status);
   std::string reason = end.reason != nullptr ? end.reason : "";
+  if (!end.run->storage_error.empty()) {
+    reason = "storing samples failed (" + end.run->storage_error + "): the run was " +
+             outcome + " safely" + (reason.empty() ? "" : " (" + reason + ")");
+  }
   json metrics = metrics_json(summary);
   if (end.run->vision) metrics["camera"] = camera_stats_json(end.run->vision->stats());
+  const std::int64_t ended = now_ms();
   try {
-    store.finish_run(end.run->id, outcome, reason, metrics.dump(), now_ms());
+    store.finish_run(end.run->id, outcome, reason, metrics.dump(), ended);
   } catch (const std::exception& e) {
     reason += std::string(reason.empty() ? "" : "; ") + "recording the end failed: " + e.what();
+    StoredRun r;
+    r.id = end.run->id;
+    r.plan_id = end.run->plan_id;
+    r.settings_json = end.run->settings.dump();
+    r.started_ms = end.run->started_ms;
+    r.ended_ms = ended;
+    r.outcome = outcome;
+    r.stop_reason = reason;
+    r.metrics_json = metrics.dump();
+    std::lock_guard<std::mutex> lock(runs_mutex);
+    unrecorded_ends[r.id] = std::move(r);
   }
   hub.publish("run", json{{"id", end.run->id},
                           {"event", "ended"},
@@ -1780,8 +1807,18 @@ nlohmann::json Operator::runs() const {
 }
 
 nlohmann::json Operator::run(const std::string& id) const {
-  const auto r = RunStore::plausible_id(id) ? impl_->store.run(id) : std::nullopt;
+  auto r = RunStore::plausible_id(id) ? impl_->store.run(id) : std::nullopt;
   if (!r) throw Error(ErrorKind::NotFound, "id", "no run " + id);
+  {
+    // An end the store could not record: its outcome from memory, the samples it has stored.
+    std::lock_guard<std::mutex> lock(impl_->runs_mutex);
+    const auto u = impl_->unrecorded_ends.find(id);
+    if (u != impl_->unrecorded_ends.end() && r->outcome == "running") {
+      const std::int64_t samples = r->samples;
+      *r = u->second;
+      r->samples = samples;
+    }
+  }
   return run_json(*r);
 }
 
