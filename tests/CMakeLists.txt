@@ -89,3 +89,7 @@ add_test(NAME mcap_server_read_back
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/web/mcap_server_read_back.sh $<TARGET_FILE:armop> ${PROJECT_SOURCE_DIR})
 set_tests_properties(mcap_server_read_back PROPERTIES TIMEOUT 300)
 # --- end mcap_read_back ---
+# --- server_fault_matrix_test (owner: faults) ---
+# The fault matrix's server rows (kill -9, disk full) talk to `armop serve` through httplib.
+target_link_libraries(server_fault_matrix_test PRIVATE PkgConfig::HTTPLIB nlohmann_json::nlohmann_json)
+# --- end server_fault_matrix_test ---
