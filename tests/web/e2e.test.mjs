@@ -141,6 +141,11 @@ test('browser end to end: upload, plan, run, stop, history, CSV, viewer', { time
       const figures = await page.textContent('#plan-figures');
       assert.match(figures, /duration/);
       assert.match(figures, /min \|det J\|/);
+      // A drawn path shows the drawing's length and the deviation from it (not the tool travel).
+      const drawnLength = figures.match(/path length\s*([0-9]+) mm/);
+      assert.ok(drawnLength && Number(drawnLength[1]) > 0, `no drawn path length: ${figures}`);
+      assert.match(figures, /max deviation\s*[0-9.]+ mm/);
+      assert.doesNotMatch(figures, /tool travel/);
       assert.ok(await page.isEnabled('#start-btn'), `Start stays disabled: ${await page.getAttribute('#start-btn', 'title')}`);
       planId = (await page.textContent('#plan-status')).split('·').pop().trim();
       await shot(page, '3-planned');
@@ -367,6 +372,15 @@ test('browser on the obstacle scene: obstacles drawn, auto plan around the post,
       const figures = await page.textContent('#plan-figures');
       assert.match(figures, /min clearance\s*[0-9.]+ mm/);
       assert.match(figures, /rrtconnect/);
+      // No drawing, so none of the drawn-path figures (they were "0 mm" here); the tool's travel
+      // and the joint path instead, both longer than the straight line between the two points.
+      assert.doesNotMatch(figures, /path length|max deviation/);
+      const travel = figures.match(/tool travel\s*([0-9]+) mm/);
+      assert.ok(travel, `no tool travel in the plan figures: ${figures}`);
+      assert.ok(Number(travel[1]) > Math.hypot(0.8, 0.2) * 1e3, `tool travel ${travel[1]} mm is shorter than the straight line`);
+      const joints = figures.match(/joint path\s*([0-9]+)° through ([0-9]+) waypoints/);
+      assert.ok(joints, `no joint path in the plan figures: ${figures}`);
+      assert.ok(Number(joints[1]) > 0 && Number(joints[2]) >= 2, figures);
       await shot(page, 'obstacles-1-auto-plan');
     });
 

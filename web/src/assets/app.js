@@ -749,7 +749,7 @@ function renderPlan() {
   }
   const sum = d && d.status === 'done' ? d.summary : null;
   $('plan-summary').hidden = !sum;
-  if (sum) renderSummary(sum);
+  if (sum) renderSummary(sum, d);
   showPaths();
   updateControls();
 }
@@ -762,13 +762,34 @@ function planAdvice(err) {
   return '';
 }
 
-function renderSummary(s) {
+/// Length of a polyline of [x, y] points (world metres or radians).
+function polylineLength(points) {
+  let len = 0;
+  for (let i = 1; i < (points || []).length; ++i) {
+    len += Math.hypot(points[i][0] - points[i - 1][0], points[i][1] - points[i - 1][1]);
+  }
+  return len;
+}
+
+function renderSummary(s, detail) {
   const dl = $('plan-figures');
   dl.textContent = '';
   const add = (k, v, title) => dl.append(h('div', { title }, h('dt', {}, k), h('dd', {}, v)));
   add('duration', fmt.secs(s.duration));
-  if (Number.isFinite(s.path_length)) add('path length', `${fmt.mm(s.path_length, 0)} mm`);
-  if (Number.isFinite(s.max_path_deviation)) add('max deviation', `${fmt.mm(s.max_path_deviation, 2)} mm`, 'largest distance of the planned tool path from the drawing');
+  // The drawing's length and the deviation from it exist for drawn paths only; a move between
+  // two points (auto-planned or not) shows how far the tool travels instead.
+  const drawn = !!(detail && detail.request && detail.request.path_id);
+  if (drawn) {
+    if (Number.isFinite(s.path_length)) add('path length', `${fmt.mm(s.path_length, 0)} mm`);
+    if (Number.isFinite(s.max_path_deviation)) add('max deviation', `${fmt.mm(s.max_path_deviation, 2)} mm`, 'largest distance of the planned tool path from the drawing');
+  } else if (detail && Array.isArray(detail.tool_path)) {
+    add('tool travel', `${fmt.mm(polylineLength(detail.tool_path), 0)} mm`, 'length of the planned tool path');
+  }
+  if (s.auto && Array.isArray(s.auto.joint_waypoints)) {
+    const deg = polylineLength(s.auto.joint_waypoints) * 180 / Math.PI;
+    add('joint path', `${deg.toFixed(0)}° through ${s.auto.joint_waypoints.length} waypoints`,
+      `length of the planned joint-space polyline (${s.auto.path_vertices} vertices from the planner, ${s.auto.recheck_rounds} re-check rounds); its corners are rounded when timed`);
+  }
   add('min |det J|', Number.isFinite(s.min_manipulability) ? `${s.min_manipulability.toFixed(4)} m²` : '–',
     'smallest manipulability along the path: near 0 the arm is close to a singular (stretched or folded) pose');
   if (s.clearance) {
