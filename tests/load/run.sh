@@ -56,8 +56,9 @@ extends: $root/scenes/powercube-2dof/scene.yaml
 control: {dt: 0.002}
 EOF
 
+# The default of 32 live streams would refuse 18 of the 50 clients.
 "$armop" serve --port 0 --data "$work/data" --scene "$work/scene-500hz.yaml" --camera synthetic \
-  > "$work/serve.out" 2> "$work/serve.err" &
+  --max-streams $((streams > 32 ? streams : 32)) > "$work/serve.out" 2> "$work/serve.err" &
 pids+=($!)
 for _ in $(seq 600); do
   grep -q "viewer URL" "$work/serve.out" 2>/dev/null && break

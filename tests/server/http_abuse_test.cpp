@@ -201,5 +201,39 @@ TEST_F(HttpAbuse, KeepAliveAndPipelinedRequestsAreAnsweredInOrder) {
   EXPECT_NE(got.find("\"stopping\"", second), std::string::npos) << got.substr(second);
 }
 
+TEST(HttpAbuseCli, MaxStreamsBoundsTheLiveStreamsAndBadValuesAreRefused) {
+  const auto dir = scratch_dir("http_abuse_max_streams");
+  for (const char* bad : {"0", "1025", "x"}) {
+    const CliResult r = run_armop(std::string("serve --port 0 --data ") + (dir / "bad").string() +
+                                      " --max-streams " + bad,
+                                  dir);
+    EXPECT_EQ(r.exit_code, 2) << bad << ": " << r.err;
+    EXPECT_NE(r.err.find("--max-streams"), std::string::npos) << bad << ": " << r.err;
+    EXPECT_FALSE(std::filesystem::exists(dir / "bad" / "armop.db")) << bad;
+  }
+  ServeProcess server(ARMOP_EXE, dir / "data", {"--max-streams", "2"});
+  // Two streams that never read hold both slots; the third is refused as the API documents.
+  AbusiveClients streams(server.port(), Abuse::SilentStreams, 2, server.viewer_token());
+  const auto viewer = bearer(server.viewer_token());
+  int status = 0;
+  std::string body;
+  for (int i = 0; i < 600 && status != 503; ++i) {
+    body.clear();
+    auto third = loopback_client(server.port())
+                .Get(
+                    "/api/events", viewer,
+                    // A stream that opens (a slot was still free) is closed by this client at once.
+                    [](const httplib::Response& res) { return res.status != 200; },
+                    [&](const char* d, std::size_t n) {
+                      body.append(d, n);
+                      return true;
+                    });
+    if (third) status = third->status;
+    if (status != 503) std::this_thread::sleep_for(50ms);
+  }
+  EXPECT_EQ(status, 503) << body;
+  EXPECT_NE(body.find("too many live-stream clients"), std::string::npos) << body;
+}
+
 }  // namespace
 }  // namespace armop::test

@@ -28,6 +28,7 @@ struct ServeArgs {
   int port = 8080;
   std::string data = "./armop-data";
   int max_upload_mb = 16;
+  int max_streams = 32;
   std::string backend = "sim";
   std::vector<std::string> faults;
   std::string camera;  // empty: the scene's camera.source
@@ -36,6 +37,7 @@ struct ServeArgs {
 const FlagNames kServeFlags = {{"scene", "--scene"}, {"bind", "--bind"},
                                {"port", "--port"},   {"data_dir", "--data"},
                                {"data", "--data"},   {"max_upload_bytes", "--max-upload-mb"},
+                               {"max_stream_clients", "--max-streams"},
                                {"backend", "--backend"}, {"fault", "--fault"},
                                {"camera", "--camera"}};
 
@@ -58,6 +60,10 @@ int run_serve(const ServeArgs& a) {
       throw Error(ErrorKind::InvalidRequest, "max_upload_bytes",
                   "must be 1..1024 (MiB), got " + std::to_string(a.max_upload_mb));
     }
+    if (a.max_streams < 1 || a.max_streams > 1024) {
+      throw Error(ErrorKind::InvalidRequest, "max_stream_clients",
+                  "must be 1..1024, got " + std::to_string(a.max_streams));
+    }
     const sigset_t stop_signals = block_stop_signals();
 
     // Tokens first: they create the data directory with owner-only permissions.
@@ -74,6 +80,7 @@ int run_serve(const ServeArgs& a) {
     http_options.bind = a.bind;
     http_options.port = a.port;
     http_options.max_upload_bytes = static_cast<std::size_t>(a.max_upload_mb) << 20;
+    http_options.max_stream_clients = static_cast<std::size_t>(a.max_streams);
     HttpServer http(op, tokens, http_options);
     const int port = http.start();
 
@@ -141,6 +148,9 @@ void register_serve(CLI::App& app, CommandList& commands) {
                   "Directory for the tokens, the run history and uploaded drawings")
       ->capture_default_str();
   sub->add_option("--max-upload-mb", args->max_upload_mb, "Largest accepted upload [MiB]")
+      ->capture_default_str();
+  sub->add_option("--max-streams", args->max_streams,
+                  "Live-stream (GET /api/events) clients at once; each has its own thread")
       ->capture_default_str();
   sub->add_option("--backend", args->backend,
                   "sim | emulated | socketcan:IF | socketcand:HOST:PORT[:IF] (as armop run)")
