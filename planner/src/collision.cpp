@@ -573,8 +573,10 @@ Clearance CollisionWorld::clearance(const Vec2& q, double tolerance, double enou
   if (obstacles_.empty()) return best;
   const Query query(*this, q);
   const auto keep = [&](double d, std::size_t i, std::size_t p, const Eigen::Vector3d& arm_point,
-                        const Eigen::Vector3d& obstacle_point, bool inside) {
+                        const Eigen::Vector3d& obstacle_point, bool inside, bool bounded) {
+    best.part_distance[p] = std::min(best.part_distance[p], d);
     if (!(d < best.distance)) return;
+    best.bounded = bounded;
     best.distance = d;
     best.obstacle = i;
     best.part = static_cast<ArmPart>(p);
@@ -598,17 +600,19 @@ Clearance CollisionWorld::clearance(const Vec2& q, double tolerance, double enou
       if (lower > 0.0 && (lower >= best.distance || lower >= enough ||
                           (tolerance > 0.0 && query.exact_from_bounds(i)))) {
         obstacle_min = std::min(obstacle_min, lower);
-        keep(lower, i, p, unknown, unknown, false);  // no contact to name but the pair
+        // No contact to name but the pair.
+        keep(lower, i, p, unknown, unknown, false, !query.exact_from_bounds(i));
         continue;
       }
       fcl::DistanceResultd result;
       const double d =
           fcl_distance(query.arm.parts[p], *impl_->objects[i], tolerance, result);
       obstacle_min = std::min(obstacle_min, d);
-      keep(d, i, p, result.nearest_points[0], result.nearest_points[1], false);
+      keep(d, i, p, result.nearest_points[0], result.nearest_points[1], false, false);
     }
     if (obstacle_min > 0.0 && query.inside(i)) {
-      keep(-obstacle_min, i, 0, query.arm.probe, query.arm.probe, true);
+      for (std::size_t p = 1; p < query.arm.count; ++p) best.part_distance[p] = -obstacle_min;
+      keep(-obstacle_min, i, 0, query.arm.probe, query.arm.probe, true, false);
     }
   });
   return best;

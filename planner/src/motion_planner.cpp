@@ -442,10 +442,13 @@ TrajectoryClearance check_trajectory(const CollisionWorld& world, const JointSpl
                                      const Vec2& qd_bound, double max_step) {
   const double margin = world.arm().margin;
   const double speed = world.sweep_bound(qd_bound);  // [m/s] bound on any arm point's speed
+  // [m/s] each part's own bound (its axis, which its clearance follows)
+  const CollisionWorld::PartRates part_speed = world.part_rates(qd_bound);
   const double T = spline.duration();
   // Obstacle-part pairs farther than the closest approach so far, and far enough for a step of
   // kFarHorizon, need no exact distance (`far` false: every pair is queried).
   constexpr double kFarHorizon = 0.05;  // [s]
+  const double tolerance = check_tolerance(world);
   const auto pass = [&](bool far) {
     TrajectoryClearance out;
     out.min_distance = std::numeric_limits<double>::infinity();
@@ -454,7 +457,10 @@ TrajectoryClearance check_trajectory(const CollisionWorld& world, const JointSpl
       spline.evaluate(t, q, qd, qdd);
       const double enough = far ? std::max(out.min_distance, margin + speed * kFarHorizon)
                                 : std::numeric_limits<double>::infinity();
-      const Clearance c = world.clearance(q, 0.0, enough);
+      // Within the tolerance (a lower bound, so the steps stay exact); below the margin the
+      // sample is decided without one.
+      Clearance c = world.clearance(q, tolerance, enough);
+      if (c.distance < margin) c = world.clearance(q, 0.0, enough);
       ++out.checks;
       if (c.distance < out.min_distance) {
         out.min_distance = c.distance;
@@ -468,7 +474,13 @@ TrajectoryClearance check_trajectory(const CollisionWorld& world, const JointSpl
       }
       if (t >= T) break;
       double step = max_step;
-      if (c.distance > margin && speed > 0.0) step = std::max(step, (c.distance - margin) / speed);
+      if (c.distance > margin && speed > 0.0) {
+        double free = std::numeric_limits<double>::infinity();
+        for (std::size_t p = 0; p < part_speed.size(); ++p) {
+          if (part_speed[p] > 0.0) free = std::min(free, (c.part_distance[p] - margin) / part_speed[p]);
+        }
+        step = std::max(step, free);
+      }
       if (!std::isfinite(step)) step = T;
       t = std::min(T, t + step);
     }
@@ -477,10 +489,18 @@ TrajectoryClearance check_trajectory(const CollisionWorld& world, const JointSpl
   TrajectoryClearance out = pass(true);
   // The closest approach is exact unless the whole trajectory stayed that far (then it was only
   // bounded): check again exactly, which takes long steps out there.
-  if (std::isfinite(out.min_distance) && !out.at_min.arm_point.allFinite()) {
+  if (std::isfinite(out.min_distance) && out.at_min.bounded) {
     const std::size_t checks = out.checks;
     out = pass(false);
     out.checks += checks;
+  }
+  // The closest sample (within the tolerance) exactly, with its contact points.
+  if (std::isfinite(out.min_distance) && out.min_distance >= margin) {
+    Vec2 q, qd, qdd;
+    spline.evaluate(out.t_min, q, qd, qdd);
+    out.at_min = world.clearance(q);
+    out.min_distance = out.at_min.distance;
+    ++out.checks;
   }
   return out;
 }

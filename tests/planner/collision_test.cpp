@@ -248,7 +248,14 @@ TEST(Collision, AxisAlignedBoxWithToleranceIsTheClosedFormWithoutFcl) {
   // bounds, exactly the closed form, not a tolerance below it.
   std::vector<Obstacle> obstacles{make_obstacle(box_at({0.2, 0.2, 0.2}, {0.5, 0.6, 0.0}))};
   const CollisionWorld world(RobotParams{}, {}, std::move(obstacles));
-  EXPECT_NEAR(world.clearance(kHorizontal, 0.0005).distance, 0.155, 1e-9);
+  const Clearance c = world.clearance(kHorizontal, 0.0005);
+  EXPECT_NEAR(c.distance, 0.155, 1e-9);
+  EXPECT_FALSE(c.bounded);
+  // Each part's own clearance: link 1's end cap to the corner, link 2; the tool sphere lies
+  // inside link 2's capsule and is not checked.
+  EXPECT_NEAR(c.part_distance[0], std::hypot(0.05, 0.2) - 0.05, 1e-9);
+  EXPECT_NEAR(c.part_distance[1], 0.155, 1e-9);
+  EXPECT_EQ(c.part_distance[2], std::numeric_limits<double>::infinity());
   // Turned, it is FCL's again: a lower bound within the tolerance.
   ObstacleSpec turned = box_at({0.2, 0.2, 0.2}, {0.5, 0.6, 0.0});
   turned.rpy_deg = {0.0, 0.0, 10.0};
@@ -257,6 +264,12 @@ TEST(Collision, AxisAlignedBoxWithToleranceIsTheClosedFormWithoutFcl) {
   const double bounded = turned_world.clearance(kHorizontal, 0.0005).distance;
   EXPECT_LE(bounded, exact);
   EXPECT_GE(bounded, exact - 0.0005 - 1e-9);
+  // Asked only whether it reaches 0.05 m: its bounds' distance, marked as a bound.
+  const Clearance far = turned_world.clearance(kHorizontal, 0.0, 0.05);
+  EXPECT_TRUE(far.bounded);
+  EXPECT_GE(far.distance, 0.05);
+  EXPECT_LE(far.distance, exact);
+  EXPECT_FALSE(turned_world.clearance(kHorizontal).bounded);
 }
 
 TEST(Collision, FreeAdvanceIsTheClosedFormPerPart) {

@@ -115,6 +115,16 @@ struct Clearance {
   Eigen::Vector3d arm_point = Eigen::Vector3d::Zero();       ///< nearest point on the arm
   Eigen::Vector3d obstacle_point = Eigen::Vector3d::Zero();  ///< nearest point on the obstacle
   bool inside = false;  ///< the arm is inside the closed mesh `obstacle`
+  /// `distance` is only a bound from a pair not queried (clearance's `enough` or pruning; its
+  /// points NaN): the exact minimum may be larger.
+  bool bounded = false;
+  /// Per part (link 1, link 2, the tool): a lower bound on its own clearance [m], exact where
+  /// the part's nearest pair was queried; its minimum is `distance` (0 or less inside a closed
+  /// mesh, +inf for a part not checked: the tool sphere inside link 2's capsule). For
+  /// advancement by each part's own speed bound.
+  std::array<double, 3> part_distance{std::numeric_limits<double>::infinity(),
+                                      std::numeric_limits<double>::infinity(),
+                                      std::numeric_limits<double>::infinity()};
 };
 
 /// FCL collision and distance between the arm and the obstacles.
@@ -138,8 +148,9 @@ class CollisionWorld {
   /// which is faster: what the planner's checks use. Pairs of an arm part and an obstacle whose
   /// cheap lower bound (the part's distance to the obstacle's axis-aligned bounds) is at least
   /// `enough` [m] are not queried: a caller that only needs to know whether the clearance
-  /// reaches `enough` then gets a lower bound (>= enough when every pair is that far, its points
-  /// NaN when that bound is the minimum).
+  /// reaches `enough` then gets a lower bound (>= enough when every pair is that far, `bounded`
+  /// and its points NaN when that bound is the minimum). With `tolerance` > 0 an axis-aligned
+  /// box's distance comes exactly from its bounds, without FCL and without contact points (NaN).
   [[nodiscard]] Clearance clearance(
       const Vec2& q, double tolerance = 0.0,
       double enough = std::numeric_limits<double>::infinity()) const;

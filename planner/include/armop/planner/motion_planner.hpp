@@ -14,8 +14,8 @@
 //    passes so that a seed gives the same result).
 // 3. Timing: plan_joint_path (corners rounded by arcs as far as they keep 1.05 x the margin,
 //    TOPP-RA, a C2 spline fitted to it); the waypoint spline through the vertices as the fallback.
-// 4. Re-check of the timed trajectory with the same advancement in time (the speed of any arm
-//    point is at most qd1 (reach + r) + qd2 (l2 + r)), never more than `recheck_step` apart: a
+// 4. Re-check of the timed trajectory with the same advancement in time (each part's speed
+//    bound from the spline's peak joint speeds), every `recheck_step` where closer than that: a
 //    spline leaves its path's corridor, so where the trajectory comes closer than the margin,
 //    the corner nearest to it is rounded less (or the spline's knots made denser) and the path
 //    timed again, until it is clean (the fallback: the midpoints of the polyline's segments
@@ -71,7 +71,8 @@ struct TrajectoryClearance {
 };
 
 /// Checks `spline` against `world`: conservative advancement in time (exact in continuous time
-/// given the joint speed bound `qd_bound`), never more than `max_step` apart.
+/// given the joint speed bound `qd_bound`, each part by its own speed bound), steps of `max_step`
+/// where the clearance cannot vouch for more.
 [[nodiscard]] TrajectoryClearance check_trajectory(const CollisionWorld& world,
                                                    const JointSpline& spline, const Vec2& qd_bound,
                                                    double max_step = 0.001);
