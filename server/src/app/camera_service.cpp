@@ -178,6 +178,12 @@ struct CameraService::Impl {
   // The latest-frame slot and the figures (camera thread writes, readers copy out).
   mutable std::mutex mutex;
   cv::Mat latest;
+  // The last JPEG of each kind (plain, annotated) and the frame it shows: a snapshot request for
+  // a frame already encoded is a copy, not a 7 MB clone and an encode (under load most are).
+  // jpeg_mutex is held while encoding, so concurrent requests for a new frame encode it once.
+  mutable std::mutex jpeg_mutex;
+  mutable std::uint64_t jpeg_frame[2] = {0, 0};
+  mutable std::string jpeg_cache[2];
   vision::VisionMeasurement measurement;
   std::string reason;  // measurement.reason, owned (the tracker's text lives until its next frame)
   std::uint64_t frames = 0, lost = 0;
@@ -281,12 +287,17 @@ json CameraService::status() const {
 
 std::optional<std::string> CameraService::snapshot_jpeg(bool annotate) const {
   const Impl& s = *impl_;
+  const int kind = annotate ? 1 : 0;
+  std::lock_guard<std::mutex> encoding(s.jpeg_mutex);
   cv::Mat image;
   vision::VisionMeasurement m;
   std::string reason;
+  std::uint64_t frame = 0;
   {
     std::lock_guard<std::mutex> lock(s.mutex);
     if (s.latest.empty()) return std::nullopt;
+    frame = s.frames;
+    if (frame == s.jpeg_frame[kind]) return s.jpeg_cache[kind];
     image = s.latest.clone();  // encoded outside the lock: the camera thread goes on meanwhile
     m = s.measurement;
     reason = s.reason;
@@ -299,7 +310,9 @@ std::optional<std::string> CameraService::snapshot_jpeg(bool annotate) const {
   if (!cv::imencode(".jpg", image, jpeg, {cv::IMWRITE_JPEG_QUALITY, 85})) {
     throw Error(ErrorKind::Io, "camera", "encoding the frame as JPEG failed");
   }
-  return std::string(jpeg.begin(), jpeg.end());
+  s.jpeg_cache[kind].assign(jpeg.begin(), jpeg.end());
+  s.jpeg_frame[kind] = frame;
+  return s.jpeg_cache[kind];
 }
 
 CameraService::CycleTimes CameraService::cycle_times() const {

@@ -377,7 +377,9 @@ struct Operator::Impl {
   OperatorOptions options;
   Scene scene;
   RunStore store;
-  EventHub hub{32, 2048};
+  // The HTTP side bounds the streams (armop serve --max-streams, at most 1024); the hub's own
+  // bound is that ceiling.
+  EventHub hub{1024, 2048};
   std::int64_t started_ms = now_ms();
   json scene_doc;
 
