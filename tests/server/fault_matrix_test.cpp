@@ -283,7 +283,6 @@ TEST_P(FaultMatrix, EndsInASafeStopWithTheReasonAndOnlyTheStopSequenceFollows) {
   policy.stop_at_end = false;
   runner.set_safe_stop(policy);
   runner.begin(program);
-  const long frames_at_start = emulator != nullptr ? emulator->frames_received() : 0;
   std::vector<long> frames_at_tick;  // emulator frames received before each tick
   LoopStatus status = LoopStatus::Running;
   while (status == LoopStatus::Running && runner.active()) {
@@ -291,7 +290,6 @@ TEST_P(FaultMatrix, EndsInASafeStopWithTheReasonAndOnlyTheStopSequenceFollows) {
     frames_at_tick.push_back(emulator != nullptr ? emulator->frames_received() : 0);
     status = runner.tick(nullptr, {});
   }
-  (void)frames_at_start;
 
   Outcome out;
   out.status = status;
@@ -341,7 +339,6 @@ TEST_P(FaultMatrix, EndsInASafeStopWithTheReasonAndOnlyTheStopSequenceFollows) {
     out.ticks_to_stop_sequence = 0;
     for (std::size_t i = first_after; i < rec.calls.size(); ++i) {
       if (rec.calls[i].kind == Recording::Kind::SafeStop) continue;
-      EXPECT_FALSE(!rec.calls[i].ok && i > first_after) << "call after the failing one";
       if (i > first_after) ADD_FAILURE() << "a backend call after the fault other than the halt";
     }
   } else {
