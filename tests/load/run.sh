@@ -11,6 +11,7 @@
 #   tests/load/run.sh [--armop build/server/armop] [--seconds 60] [--streams 50]
 #                     [--connections 32] [--threads 2] [--keep DIR]
 #   tests/load/run.sh --smoke     # 3 s, 5 streams, 4 connections: that it all works
+#   tests/load/run.sh --no-load   # the same run without streams and wrk: the machine's baseline
 set -euo pipefail
 
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
@@ -30,7 +31,8 @@ while [ $# -gt 0 ]; do
     --threads) threads="$2"; shift 2 ;;
     --keep) keep="$2"; shift 2 ;;
     --smoke) seconds=3; streams=5; connections=4; threads=1; shift ;;
-    -h|--help) sed -n '2,14p' "$0"; exit 0 ;;
+    --no-load) streams=0; connections=0; shift ;;
+    -h|--help) sed -n '2,15p' "$0"; exit 0 ;;
     *) echo "load: unknown argument $1" >&2; exit 2 ;;
   esac
 done
@@ -116,14 +118,19 @@ for _ in $(seq 600); do
   sleep 0.1
 done
 
-wrk -t"$threads" -c"$connections" -d"${seconds}s" --latency -H "$auth" "$base/api/status" \
-  > "$work/wrk-status.txt" &
-wrk_status=$!
-wrk -t"$threads" -c"$connections" -d"${seconds}s" --latency -H "$auth" \
-  "$base/api/camera/snapshot.jpg" > "$work/wrk-snapshot.txt" &
-wrk_snapshot=$!
-wait "$wrk_status" || fail "wrk on /api/status failed"
-wait "$wrk_snapshot" || fail "wrk on /api/camera/snapshot.jpg failed"
+if [ "$connections" -gt 0 ]; then
+  wrk -t"$threads" -c"$connections" -d"${seconds}s" --latency -H "$auth" "$base/api/status" \
+    > "$work/wrk-status.txt" &
+  wrk_status=$!
+  wrk -t"$threads" -c"$connections" -d"${seconds}s" --latency -H "$auth" \
+    "$base/api/camera/snapshot.jpg" > "$work/wrk-snapshot.txt" &
+  wrk_snapshot=$!
+  wait "$wrk_status" || fail "wrk on /api/status failed"
+  wait "$wrk_snapshot" || fail "wrk on /api/camera/snapshot.jpg failed"
+else
+  sleep "$seconds"
+  echo "(no wrk: --no-load)" | tee "$work/wrk-status.txt" > "$work/wrk-snapshot.txt"
+fi
 
 status1="$(api GET /api/status 200)"
 loop1="$(jq -c .loop <<<"$status1")"
@@ -142,7 +149,7 @@ echo "## armop load test: ${seconds} s, ${streams} stream clients, wrk -t${threa
 for f in status snapshot; do
   echo
   echo "### wrk GET /api/$([ $f = status ] && echo status || echo camera/snapshot.jpg)"
-  grep -E "Requests/sec|Transfer/sec|requests in|Non-2xx|Socket errors|^ +(50|75|90|99)%" "$work/wrk-$f.txt" | sed 's/^ *//'
+  grep -E "no wrk|Requests/sec|Transfer/sec|requests in|Non-2xx|Socket errors|^ +(50|75|90|99)%" "$work/wrk-$f.txt" | sed 's/^ *//'
 done
 echo
 echo "### live streams"
@@ -151,7 +158,7 @@ for i in $(seq "$streams"); do
   b="$(cat "$work/stream-$i.bytes" 2>/dev/null || echo 0)"
   total=$((total + b)); if [ -z "$least" ] || [ "$b" -lt "$least" ]; then least="$b"; fi
 done
-echo "received (GET /api/events, ${streams} clients): $((total / 1024)) KiB in all, the least by one client $((least / 1024)) KiB"
+echo "received (GET /api/events, ${streams} clients): $((total / 1024)) KiB in all, the least by one client $((${least:-0} / 1024)) KiB"
 echo
 echo "### control loop (500 Hz)"
 jq -rn --argjson a "$loop0" --argjson b "$loop1" \
