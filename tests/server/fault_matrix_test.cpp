@@ -19,6 +19,7 @@
 #include <gtest/gtest.h>
 #include <httplib.h>
 #include <signal.h>
+#include <sys/mount.h>
 #include <sys/resource.h>
 #include <unistd.h>
 
@@ -400,9 +401,13 @@ TEST_P(FaultMatrix, EndsInASafeStopWithTheReasonAndOnlyTheStopSequenceFollows) {
         last_amps[m] = amps;
       }
     }
-    if (row.fault != Fault::BusOff) EXPECT_TRUE(halted) << "no HALT reached the modules";
+    if (row.fault != Fault::BusOff) {
+      EXPECT_TRUE(halted) << "no HALT reached the modules";
+    }
     // A fault's cycle: at most that cycle's own frames (3 per module and the watchdog) came first.
-    if (out.halted == D) EXPECT_LE(before_halt, 7);
+    if (out.halted == D) {
+      EXPECT_LE(before_halt, 7);
+    }
     // And the arm is on its brakes.
     hw.hw->bus()->time().sleep_until(hw.hw->bus()->time().now() + 0.2);
     hw.hw->bus()->pump();
@@ -594,12 +599,24 @@ pid_t child_serving(const std::filesystem::path& data) {
 }
 
 TEST(FaultMatrixServer, TheDiskFullWhileLoggingStopsTheRunSafelyWithTheReasonAndTheServerGoesOn) {
-  // The disk fills up while the run logs: RLIMIT_FSIZE set on the running server at the size its
-  // database files have then (a small tmpfs would need mount rights this machine's tests lack),
-  // with SIGXFSZ ignored (inherited across exec), so that a growing write fails with EFBIG as on
-  // a full disk instead of killing the process.
+  // The disk fills up while the run logs. Where the test may mount (root), the data directory
+  // lives on a small tmpfs that the test fills to the last byte once the run goes: a real ENOSPC.
+  // Elsewhere RLIMIT_FSIZE is set on the running server (prlimit) at the size its database files
+  // have then, with SIGXFSZ ignored (inherited across exec), so that a growing write fails with
+  // EFBIG as on a full disk instead of killing the process.
   const auto dir = scratch_dir("fault_matrix_disk_full");
-  const auto data = dir / "data";
+  const auto disk = dir / "disk";
+  std::filesystem::create_directories(disk);
+  const bool tmpfs =
+      geteuid() == 0 && ::mount("tmpfs", disk.c_str(), "tmpfs", 0, "size=32m,mode=0700") == 0;
+  struct Unmount {  // after the server (declared before it, destroyed after it)
+    std::filesystem::path path;
+    bool mounted;
+    ~Unmount() {
+      if (mounted) ::umount2(path.c_str(), MNT_DETACH);
+    }
+  } unmount{disk, tmpfs};
+  const auto data = tmpfs ? disk / "data" : dir / "data";
   const auto old_handler = std::signal(SIGXFSZ, SIG_IGN);
   ServeProcess server(ARMOP_EXE, data);
   std::signal(SIGXFSZ, old_handler);
@@ -609,18 +626,34 @@ TEST(FaultMatrixServer, TheDiskFullWhileLoggingStopsTheRunSafelyWithTheReasonAnd
   const std::string run_id = c.start_run(plan_id);
   ASSERT_FALSE(run_id.empty());
   ASSERT_GE(c.wait_for_k(100), 100) << "the run did not get going";
-  const pid_t pid = child_serving(data);
-  ASSERT_GT(pid, 0) << "the server's process was not found";
-  std::uintmax_t biggest = 0;
-  for (const char* f : {"armop.db", "armop.db-wal"}) {
-    std::error_code ec;
-    const auto n = std::filesystem::file_size(data / f, ec);
-    if (!ec) biggest = std::max(biggest, n);
+  if (tmpfs) {
+    // Fill the disk: a file that takes every byte left.
+    std::FILE* f = std::fopen((disk / "filler").c_str(), "wb");
+    ASSERT_NE(f, nullptr);
+    std::setvbuf(f, nullptr, _IONBF, 0);
+    const std::vector<char> block(1 << 16, 'x');
+    std::size_t filled = 0;
+    for (std::size_t n = block.size(); n > 0;) {
+      const std::size_t w = std::fwrite(block.data(), 1, n, f);
+      filled += w;
+      if (w < n) n /= 2;  // the last blocks, smaller and smaller, until nothing fits
+    }
+    std::fclose(f);
+    ASSERT_GT(filled, 0U);
+  } else {
+    const pid_t pid = child_serving(data);
+    ASSERT_GT(pid, 0) << "the server's process was not found";
+    std::uintmax_t biggest = 0;
+    for (const char* name : {"armop.db", "armop.db-wal"}) {
+      std::error_code ec;
+      const auto n = std::filesystem::file_size(data / name, ec);
+      if (!ec) biggest = std::max(biggest, n);
+    }
+    rlimit full{};
+    ASSERT_EQ(prlimit(pid, RLIMIT_FSIZE, nullptr, &full), 0);
+    full.rlim_cur = biggest;  // no file may grow any more
+    ASSERT_EQ(prlimit(pid, RLIMIT_FSIZE, &full, nullptr), 0) << std::strerror(errno);
   }
-  rlimit full{};
-  ASSERT_EQ(prlimit(pid, RLIMIT_FSIZE, nullptr, &full), 0);
-  full.rlim_cur = biggest;  // no file may grow any more
-  ASSERT_EQ(prlimit(pid, RLIMIT_FSIZE, &full, nullptr), 0) << std::strerror(errno);
 
   json run;
   for (int i = 0; i < 1200; ++i) {
@@ -639,8 +672,8 @@ TEST(FaultMatrixServer, TheDiskFullWhileLoggingStopsTheRunSafelyWithTheReasonAnd
   EXPECT_EQ(st["robot"].value("mode", ""), "braked") << st.dump().substr(0, 400);
   EXPECT_TRUE(st["run"].is_null()) << st["run"].dump();
   EXPECT_LT(run.value("samples", 0L), 900L) << "the run went on";
-  std::printf("| disk full while logging | sim | %s | %s | - | - | - |\n", run.value("outcome", "").c_str(),
-              reason.c_str());
+  std::printf("| disk full while logging (%s) | sim | %s | %s | - | - | - |\n",
+              tmpfs ? "a full tmpfs" : "RLIMIT_FSIZE", run.value("outcome", "").c_str(), reason.c_str());
 }
 
 }  // namespace srv
