@@ -115,3 +115,21 @@ echo "Vision feedback, scenario 2, default controller (armop simulate --feedback
 vtable "Scenario 2 at 200 ms (scene-200ms.yaml)" "$scene/scene-200ms.yaml" "$work/s2.csv" frozen varying
 vtable "Scenario 2 at 20 ms" "$scene/scene.yaml" "$work/s2.csv" frozen varying
 vtable "Scenario 2 at 20 ms, joint offsets 0.2 deg" "$(plant_offsets "$scene/scene.yaml" 0.2)" "$work/s2.csv" varying
+vtable "Scenario 2 at 20 ms, joint offsets 0.2 deg, armop default before issue 8" "$(plant_offsets "$legacy20" 0.2)" "$work/s2.csv" varying
+
+# The MPC's prediction over the camera's latency (control.latency_prediction; default model).
+latency_table() {  # latency_table <title> <scene> <prediction>
+  local title=$1 sc=$2 pred=$3
+  echo
+  echo "**$title**"
+  echo
+  echo "| vision, latency prediction | measured max / RMS [mm] | true max / RMS [mm] | eq. 35 max dalpha / dbeta [deg] |"
+  echo "|---|---|---|---|"
+  for how in none velocity model; do
+    vrun "$how" "$(variant "latency-$how" "$sc" "latency_prediction: $how")" "$work/s2.csv" \
+      --feedback vision --prediction "$pred"
+  done
+}
+latency_table "Scenario 2 at 20 ms, time-varying, vision" "$scene/scene.yaml" varying
+latency_table "Scenario 2 at 20 ms, frozen, vision" "$scene/scene.yaml" frozen
+latency_table "Scenario 2 at 200 ms (scene-200ms.yaml), time-varying, vision" "$scene/scene-200ms.yaml" varying

@@ -362,7 +362,16 @@ StepStatus MpcController::step(const JointState& meas, ControlTick& out) {
   x_used_ = cfg_.state_source == StateSource::Kalman ? est_.state() : y;
   const double t_from = cfg_.state_source == StateSource::Kalman ? t_prev_ : meas.t;
   if (t_now > t_from) {
-    for_inputs(t_from, t_now, [&](const Vec2& u, double h) { est_.integrate(x_used_, u, h); });
+    switch (cfg_.latency_prediction) {
+      case LatencyPrediction::Model:
+        for_inputs(t_from, t_now, [&](const Vec2& u, double h) { est_.integrate(x_used_, u, h); });
+        break;
+      case LatencyPrediction::Velocity:
+        x_used_.head<2>() += x_used_.tail<2>() * (t_now - t_from);
+        break;
+      case LatencyPrediction::None:
+        break;
+    }
   }
   if (estimating && cfg_.estimator.disturbance) {
     out.has_disturbance = true;

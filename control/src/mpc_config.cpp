@@ -124,6 +124,18 @@ const char* to_string(TerminalCost t) {
   return "unknown";
 }
 
+const char* to_string(LatencyPrediction l) {
+  switch (l) {
+    case LatencyPrediction::Model:
+      return "model";
+    case LatencyPrediction::Velocity:
+      return "velocity";
+    case LatencyPrediction::None:
+      return "none";
+  }
+  return "unknown";
+}
+
 const char* to_string(DisturbanceRejection r) {
   switch (r) {
     case DisturbanceRejection::Predicted:
@@ -164,7 +176,7 @@ MpcConfig load_mpc_config(const ConfigNode& n) {
   n.expect_only({"controller", "pid", "dt", "horizon", "Q", "R", "prediction", "input_limit",
                  "state_constraints", "state_estimate", "offset_free", "friction_linearization",
                  "qp_max_iterations", "estimator", "cost_indexing", "model_friction_scale", "terminal_cost",
-                 "disturbance_rejection"});
+                 "disturbance_rejection", "latency_prediction"});
   MpcConfig c;
   c.dt = n.positive_or("dt", c.dt);
   c.horizon = n.integer_or("horizon", c.horizon);
@@ -204,6 +216,11 @@ MpcConfig load_mpc_config(const ConfigNode& n) {
                   to_string(c.disturbance_rejection)) == "feedforward"
           ? DisturbanceRejection::Feedforward
           : DisturbanceRejection::Predicted;
+  const std::string latency = n.choice_or("latency_prediction", {"model", "velocity", "none"},
+                                          to_string(c.latency_prediction));
+  c.latency_prediction = latency == "model"      ? LatencyPrediction::Model
+                         : latency == "velocity" ? LatencyPrediction::Velocity
+                                                 : LatencyPrediction::None;
   if (const std::optional<ConfigNode> e = n.optional_child("estimator")) {
     e->expect_only({"position_noise", "velocity_noise", "acceleration_noise", "disturbance_noise",
                     "disturbance", "max_substep", "initial_disturbance"});

@@ -12,12 +12,14 @@
 
 #include <cmath>
 #include <limits>
+#include <string>
 #include <vector>
 
 #include "alloc_guard.hpp"
 #include "armop/control/mpc.hpp"
 #include "armop/control/closed_loop.hpp"
 #include "armop/control/simulated_robot.hpp"
+#include "armop/model/config_reader.hpp"
 #include "armop/model/dynamics.hpp"
 #include "scenario_trajectory.hpp"
 
@@ -35,9 +37,10 @@ Vec4 integrate(const RobotParams& p, Vec4 x, const Vec2& u, double span) {
   return x;
 }
 
-MpcConfig exact_model_config() {
+MpcConfig exact_model_config(LatencyPrediction latency = LatencyPrediction::Model) {
   MpcConfig c;
   c.dt = kDt;
+  c.latency_prediction = latency;
   c.model_friction_scale = 1.0;  // the prediction's model is the plant's
   // The friction's tanh is stiff near rest (slope 200 Nm s/rad): with the default 5 ms RK4 step
   // the integrators would differ by their own error, not by what they integrate.
@@ -88,13 +91,15 @@ struct DelayedRun {
   double max_predicted_error = 0.0;  // |state_used - true state now|, worst component
   double max_delay_error = 0.0;      // |measurement - true state now|: what no prediction leaves
   double max_second_method = 0.0;    // |state_used - test's own forward integration|
+  double max_position_predicted_error = 0.0, max_position_delay_error = 0.0;  // angles only
   int held = 0;
 };
 
-DelayedRun run_delayed(double latency) {
+DelayedRun run_delayed(double latency, LatencyPrediction how = LatencyPrediction::Model,
+                       bool with_held_frames = true) {
   const RobotParams p;
   const Trajectory traj = test::scenario2_trajectory(p, kDt);
-  MpcController mpc(p, traj, exact_model_config());
+  MpcController mpc(p, traj, exact_model_config(how));
   const double sub = 1e-3;  // the truth is kept every 1 ms (latency a multiple of it)
   std::vector<Vec4> truth;  // truth[i] at i * sub - 1 s (the arm rests at the start before 0)
   const int before = 1000;
@@ -114,7 +119,7 @@ DelayedRun run_delayed(double latency) {
   for (std::size_t k = 0; k < 400; ++k) {
     const double t_now = static_cast<double>(k) * kDt;
     JointState m;
-    const bool hold = k >= 100 && k % 3 == 0;
+    const bool hold = with_held_frames && k >= 100 && k % 3 == 0;
     if (hold) {
       m = last;
       m.age = t_now - m.t;
@@ -138,7 +143,8 @@ DelayedRun run_delayed(double latency) {
     // under the inputs applied in [m.t, t_now] plus the controller's disturbance estimate.
     Vec4 xf = mpc.estimate_at_measurement();
     double t = m.t;
-    for (std::size_t i = 0; i < applied.size(); ++i) {
+    if (how == LatencyPrediction::Velocity) xf.head<2>() += xf.tail<2>() * m.age;
+    for (std::size_t i = 0; how == LatencyPrediction::Model && i < applied.size(); ++i) {
       const double t_end = i + 1 < applied.size() ? std::min(applied[i + 1].t, t_now) : t_now;
       if (t_end <= t) continue;
       xf = integrate(p, xf, applied[i].u + mpc.disturbance_estimate(), t_end - t);
@@ -151,6 +157,11 @@ DelayedRun run_delayed(double latency) {
     r.max_predicted_error = std::max(r.max_predicted_error,
                                      (mpc.state_used() - truth_at(t_now)).cwiseAbs().maxCoeff());
     r.max_delay_error = std::max(r.max_delay_error, (y - truth_at(t_now)).cwiseAbs().maxCoeff());
+    r.max_position_predicted_error =
+        std::max(r.max_position_predicted_error,
+                 (mpc.state_used() - truth_at(t_now)).head<2>().cwiseAbs().maxCoeff());
+    r.max_position_delay_error = std::max(
+        r.max_position_delay_error, (y - truth_at(t_now)).head<2>().cwiseAbs().maxCoeff());
     applied.push_back({t_now, tick.u});
     if (!hold) last = m;
     // The plant under this input until the next sample, kept every millisecond.
@@ -174,8 +185,25 @@ TEST(MpcLatency, DelayedMeasurementIsCarriedToNowAsTheModelIntegratedOverTheLate
 }
 
 TEST(MpcLatency, ZeroLatencyDelayedRunHasNothingToPredict) {
-  const DelayedRun r = run_delayed(0.0);
-  EXPECT_LT(r.max_second_method, 1e-7);
+  for (LatencyPrediction how :
+       {LatencyPrediction::Model, LatencyPrediction::Velocity, LatencyPrediction::None}) {
+    const DelayedRun r = run_delayed(0.0, how);
+    EXPECT_LT(r.max_second_method, 1e-7) << to_string(how);
+  }
+}
+
+// Constant velocity: q + qd L from the estimate (closed form): the angles are right to the
+// acceleration's qdd L^2 / 2, the velocity keeps its qdd L; none: the estimate as it is. (Here
+// without held frames: on this exact model, the velocity prediction with 28 ms held frames every
+// third sample lets the default MpcConfig oscillate, the model's does not.)
+TEST(MpcLatency, VelocityPredictionIsTheClosedFormAndNoneIsTheEstimate) {
+  const DelayedRun v = run_delayed(0.008, LatencyPrediction::Velocity, false);
+  EXPECT_LT(v.max_second_method, 1e-12);
+  EXPECT_GT(v.max_position_delay_error, 1e-3);
+  EXPECT_LT(v.max_position_predicted_error, 0.02 * v.max_position_delay_error);
+  const DelayedRun n = run_delayed(0.008, LatencyPrediction::None, false);
+  EXPECT_LT(n.max_second_method, 1e-12);
+  EXPECT_GT(n.max_position_predicted_error, 0.5 * n.max_position_delay_error);
 }
 
 // An MPC on scenario 2 that has taken its first measurement (at rest at the start).
@@ -212,6 +240,26 @@ TEST(MpcLatency, NegativeOrNonFiniteAgeIsAnError) {
   EXPECT_EQ(s.mpc.step(s.m, s.tick), StepStatus::Error);
   s.m.age = std::numeric_limits<double>::quiet_NaN();
   EXPECT_EQ(s.mpc.step(s.m, s.tick), StepStatus::Error);
+}
+
+TEST(MpcLatency, SceneKeyChoosesTheLatencyPrediction) {
+  auto load = [](const std::string& yaml) {
+    return load_mpc_config(ConfigNode::parse(yaml, "scene.yaml").child("control"));
+  };
+  EXPECT_EQ(load("control: {}\n").latency_prediction, LatencyPrediction::Model);
+  EXPECT_EQ(load("control:\n  latency_prediction: velocity\n").latency_prediction,
+            LatencyPrediction::Velocity);
+  EXPECT_EQ(load("control:\n  latency_prediction: model\n").latency_prediction,
+            LatencyPrediction::Model);
+  EXPECT_EQ(load("control:\n  latency_prediction: none\n").latency_prediction,
+            LatencyPrediction::None);
+  try {
+    (void)load("control:\n  latency_prediction: smith\n");
+    ADD_FAILURE() << "no error for an unknown latency prediction";
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("control.latency_prediction"), std::string::npos)
+        << e.what();
+  }
 }
 
 }  // namespace

@@ -32,8 +32,8 @@
 // lives at the measurement times: its time update from the previous measurement to meas.t uses the
 // inputs that really acted in between (a fixed ring of the inputs applied, each from the t_now of
 // its step), then the measurement updates it. The prediction then starts from that estimate
-// carried forward to t_now with the nonlinear model under the ring's inputs (and d_hat), and the
-// MPC tracks the sample nearest t_now. A repeated measurement (a held camera frame: same stamp,
+// carried forward to t_now (latency_prediction: with the nonlinear model under the ring's inputs
+// and d_hat, or at constant velocity), and the MPC tracks the sample nearest t_now. A repeated measurement (a held camera frame: same stamp,
 // larger age) updates nothing; the estimate is only carried further forward. With age 0 (encoders)
 // all of this is exactly the former one-step update.
 //
@@ -93,6 +93,15 @@ enum class DisturbanceRejection {
 };
 const char* to_string(DisturbanceRejection r);
 
+/// How the MPC carries a measurement's estimate over its age (JointState::age) to the time its
+/// input acts (scene key control.latency_prediction).
+enum class LatencyPrediction {
+  Model,     ///< the nonlinear model under the inputs applied since, plus d_hat (RK4)
+  Velocity,  ///< constant velocity: q + qd * age, qd unchanged
+  None,      ///< none: the prediction starts from the estimate at the measurement's time
+};
+const char* to_string(LatencyPrediction l);
+
 /// MPC settings (scene section `control:`). Defaults are armop's tuned controller; paper() gives
 /// the paper's Section 6 settings.
 struct MpcConfig {
@@ -133,6 +142,12 @@ struct MpcConfig {
   /// weighted state. true (the paper, exactly as printed): l = k..k+N-1, i.e. the l = k term is a
   /// constant and the state at k+N carries no weight, so the last increment is weighted by R only.
   bool printed_cost_indexing = false;
+  /// Over a measurement's age (a camera frame: 5-11 ms; a held frame: its blind time). Model:
+  /// exact where the model is; with the robust default's 0.3 x model friction, scenario 2, vision,
+  /// true max error none / velocity / model: 20 ms time-varying 3.2 / 1.3 / 1.5 mm, 20 ms frozen
+  /// 47 / 45 mm / diverges at the upright end, 200 ms 26.3 / 26.4 / 26.8 mm (README). With age 0
+  /// all three are the same.
+  LatencyPrediction latency_prediction = LatencyPrediction::Model;
 
   /// The paper's controller: frozen prediction, Q = diag(100, 100, 0.1, 0.1), R = diag(1, 1),
   /// N = 5, +-4 A, encoder feedback, no disturbance model, exact friction tangent.
@@ -147,7 +162,7 @@ struct MpcConfig {
 /// prediction (frozen | time_varying), input_limit [A, A], state_constraints, state_estimate
 /// (encoder | kalman), offset_free, friction_linearization (exact | dissipative),
 /// qp_max_iterations, cost_indexing (shifted | printed), terminal_cost (stage | riccati),
-/// disturbance_rejection (predicted | feedforward),
+/// disturbance_rejection (predicted | feedforward), latency_prediction (model | velocity | none),
 /// model_friction_scale, estimator {position_noise, velocity_noise,
 /// acceleration_noise, disturbance_noise, disturbance, max_substep}; `controller` and `pid` belong
 /// to the scene's other controllers and are accepted but not read here.
