@@ -48,6 +48,9 @@ target_link_libraries(server_http_camera_test PRIVATE PkgConfig::HTTPLIB nlohman
 # --- server_http_abuse_test (owner: load) ---
 target_link_libraries(server_http_abuse_test PRIVATE PkgConfig::HTTPLIB nlohmann_json::nlohmann_json)
 # --- end server_http_abuse_test ---
+# --- server_http_security_test (owner: sec) ---
+target_link_libraries(server_http_security_test PRIVATE PkgConfig::HTTPLIB nlohmann_json::nlohmann_json)
+# --- end server_http_security_test ---
 
 # --- fuzz targets and their corpus replays (owner: harden) ---
 option(ARMOP_FUZZ_REPLAY "Build and register the fuzz corpora's replay tests (fuzz_replay_*)" ON)

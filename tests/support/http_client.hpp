@@ -3,8 +3,11 @@
 // only keep a broken server from hanging the suite.
 #include <httplib.h>
 
+#include <chrono>
 #include <nlohmann/json.hpp>
 #include <string>
+#include <thread>
+#include <utility>
 
 namespace armop::test {
 
@@ -23,6 +26,27 @@ inline httplib::Headers bearer(const std::string& token) {
 /// The answer's body as JSON; a discarded value (is_discarded()) when it is not JSON.
 inline nlohmann::json body_of(const httplib::Result& r) {
   return nlohmann::json::parse(r->body, nullptr, false);
+}
+
+/// POST /api/plans `request`, then polls the plan until it leaves queued/running (the bound of
+/// two minutes only keeps a broken server from hanging a test). Returns the plan's id ("" when
+/// the submission was refused) and the last document seen: the plan, or the refusal's answer.
+inline std::pair<std::string, nlohmann::json> plan_and_wait(httplib::Client& c,
+                                                            const httplib::Headers& headers,
+                                                            const std::string& request) {
+  auto r = c.Post("/api/plans", headers, request, "application/json");
+  if (!r || r->status != 202) return {"", r ? body_of(r) : nlohmann::json()};
+  const std::string id = body_of(r).value("id", "");
+  nlohmann::json plan;
+  for (int i = 0; i < 1200; ++i) {
+    auto g = c.Get("/api/plans/" + id, headers);
+    if (!g || g->status != 200) break;
+    plan = body_of(g);
+    const std::string status = plan.value("status", "");
+    if (status != "queued" && status != "running") break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  return {id, plan};
 }
 
 }  // namespace armop::test
