@@ -145,6 +145,12 @@ int read_positive_int(const cv::FileStorage& fs, const std::string& path, const 
 
 }  // namespace
 
+namespace {
+
+CameraModel read_camera_storage(const cv::FileStorage& fs, const std::string& path);
+
+}  // namespace
+
 CameraModel read_camera_file(const std::string& path) {
   if (!std::filesystem::exists(path)) {
     throw ConfigError(path + ": calibration file not found", ErrorKind::Io);
@@ -157,6 +163,18 @@ CameraModel read_camera_file(const std::string& path) {
   } catch (const cv::Exception& e) {
     file_error(path, "", std::string("not an OpenCV FileStorage file (") + e.err + ")");
   }
+  // OpenCV asserts (throws cv::Exception) where a node has another shape than the reader asks
+  // for, e.g. a top level that is not a map: each becomes a ConfigError naming the file.
+  try {
+    return read_camera_storage(fs, path);
+  } catch (const cv::Exception& e) {
+    file_error(path, "", std::string("not a camera file OpenCV can read (") + e.err + ")");
+  }
+}
+
+namespace {
+
+CameraModel read_camera_storage(const cv::FileStorage& fs, const std::string& path) {
   CameraModel m;
   Intrinsics& k = m.intrinsics;
   k.width = read_positive_int(fs, path, "image_width");
@@ -168,15 +186,24 @@ CameraModel read_camera_file(const std::string& path) {
   k.cy = K.at<double>(1, 2);
   if (!(k.fx > 0 && k.fy > 0)) file_error(path, "camera_matrix", "expected fx, fy > 0");
   const cv::FileNode dn = fs["distortion_coefficients"];
-  if (dn.empty()) file_error(path, "distortion_coefficients", "missing");
+  if (dn.empty() || dn.isNone()) file_error(path, "distortion_coefficients", "missing");
   cv::Mat d;
-  dn >> d;
+  try {
+    dn >> d;
+  } catch (const cv::Exception&) {
+    file_error(path, "distortion_coefficients", "expected an OpenCV matrix (!!opencv-matrix)");
+  }
   const std::size_t count = d.total();
   if (count != 4 && count != 5 && count != 8 && count != 12 && count != 14) {
     file_error(path, "distortion_coefficients", "expected 4, 5, 8, 12 or 14 numbers");
   }
   d.convertTo(d, CV_64F);
   d = d.reshape(1, 1);
+  for (int i = 0; i < d.cols; ++i) {
+    if (!std::isfinite(d.at<double>(0, i))) {
+      file_error(path, "distortion_coefficients", "expected finite numbers");
+    }
+  }
   for (int i = 0; i < 5 && i < d.cols; ++i) k.distortion[static_cast<std::size_t>(i)] = d.at<double>(0, i);
   for (int i = 5; i < d.cols; ++i) {
     if (d.at<double>(0, i) != 0.0) {
@@ -204,6 +231,8 @@ CameraModel read_camera_file(const std::string& path) {
   }
   return m;
 }
+
+}  // namespace
 
 std::string camera_file_yaml(const CameraModel& model, const CalibrationReport& report) {
   cv::FileStorage fs(".yaml", cv::FileStorage::WRITE | cv::FileStorage::MEMORY);
