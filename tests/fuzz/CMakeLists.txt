@@ -2,15 +2,16 @@
 # path; corpus/<name>/ holds its seeds, regressions/<name>/ every input that once failed it.
 #  - ARMOP_FUZZ=ON (clang): <name>_fuzz, a libFuzzer executable (tests/fuzz/run.sh runs them).
 #  - ARMOP_FUZZ_REPLAY=ON (default, gcc): fuzz_replay_<name>, the same source under
-#    replay_main.cpp, registered with ctest, feeding it the corpus and the regressions. `scene` is
-#    left out of the replays until its corpus has been replayed once (it links all of armop_app).
+#    replay_main.cpp, registered with ctest, feeding it the corpus and the regressions.
 set(ARMOP_FUZZ_TARGETS
   svg:armop_planner
   scene:armop_app
   mesh:armop_planner
   socketcand:armop_hardware
   powercube:armop_hardware
-  trajectory_csv:armop_model)
+  trajectory_csv:armop_model
+  http:armop_app
+  calibration:armop_vision)
 
 foreach(entry IN LISTS ARMOP_FUZZ_TARGETS)
   string(REPLACE ":" ";" parts ${entry})
@@ -21,8 +22,6 @@ foreach(entry IN LISTS ARMOP_FUZZ_TARGETS)
     set(target ${name}_fuzz)
     add_executable(${target} ${src})
     target_link_options(${target} PRIVATE -fsanitize=fuzzer)
-  elseif(name STREQUAL "scene")
-    continue()
   else()
     set(target fuzz_replay_${name})
     add_executable(${target} ${src} ${CMAKE_CURRENT_SOURCE_DIR}/replay_main.cpp)

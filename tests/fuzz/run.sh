@@ -18,7 +18,7 @@ root=$(cd "$here/../.." && pwd)
 build=${ARMOP_FUZZ_BUILD:-build-fuzz}
 case $build in /*) ;; *) build=$root/$build ;; esac
 jobs=${ARMOP_FUZZ_JOBS:-2}
-all=(svg scene mesh socketcand powercube trajectory_csv)
+all=(svg scene mesh socketcand powercube trajectory_csv http calibration)
 targets=("$@")
 [ ${#targets[@]} -gt 0 ] || targets=("${all[@]}")
 
@@ -31,7 +31,7 @@ cmake -S "$root" -B "$build" -DCMAKE_CXX_COMPILER=clang++-14 -DCMAKE_BUILD_TYPE=
 cmake --build "$build" -j"$jobs" --target "${targets[@]/%/_fuzz}" >"$build/fuzz-build.log" 2>&1 ||
   { tail -50 "$build/fuzz-build.log"; exit 2; }
 
-declare -A extra=()  # per-target libFuzzer options
+declare -A extra=([http]="-dict=$here/http.dict")  # per-target libFuzzer options
 status=0
 printf '%-16s %8s %12s %10s %8s  %s\n' target seconds executions exec/s corpus findings
 for t in "${targets[@]}"; do

@@ -109,7 +109,8 @@ std::optional<Vec2> point_field(const json& j, const char* key) {
 }
 void only_keys(const json& j, std::initializer_list<const char*> known) {
   if (!j.is_object()) bad_field("", "the request body must be a JSON object");
-  for (const auto& [k, v] : j.items()) {
+  for (const auto& item : j.items()) {
+    const std::string& k = item.key();  // a named variable: clang 14 cannot capture a binding
     if (std::find_if(known.begin(), known.end(), [&](const char* s) { return k == s; }) ==
         known.end()) {
       std::string list;

@@ -12,6 +12,7 @@
 // clang-format on
 #include <spdlog/spdlog.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cerrno>
 #include <charconv>
@@ -184,13 +185,58 @@ std::size_t parse_count(const httplib::Request& req, const char* name, std::size
   return n;
 }
 
+/// httplib's server with its per-request processing (protected in httplib) reachable, so that
+/// answer_raw() runs a request through exactly what a connection's request goes through.
+class Listener : public httplib::Server {
+ public:
+  void process(httplib::Stream& stream) {
+    bool closed = false;
+    process_request(stream, /*close_connection=*/true, closed, [](httplib::Request&) {});
+  }
+};
+
+/// A connection in memory: reads the given request bytes, collects the answer's. Writable until
+/// the answer's head is out, so a streamed answer (the event stream) ends after its head instead
+/// of waiting for events.
+class MemoryStream : public httplib::Stream {
+ public:
+  explicit MemoryStream(std::string_view in) : in_(in) {}
+  bool is_readable() const override { return true; }
+  bool is_writable() const override { return out_.empty(); }
+  ssize_t read(char* ptr, std::size_t size) override {
+    const std::size_t n = std::min(size, in_.size() - pos_);
+    std::memcpy(ptr, in_.data() + pos_, n);
+    pos_ += n;
+    return static_cast<ssize_t>(n);
+  }
+  ssize_t write(const char* ptr, std::size_t size) override {
+    out_.append(ptr, size);
+    return static_cast<ssize_t>(size);
+  }
+  void get_remote_ip_and_port(std::string& ip, int& port) const override {
+    ip = "127.0.0.1";
+    port = 40000;
+  }
+  void get_local_ip_and_port(std::string& ip, int& port) const override {
+    ip = "127.0.0.1";
+    port = 0;
+  }
+  socket_t socket() const override { return INVALID_SOCKET; }
+  std::string take_output() { return std::move(out_); }
+
+ private:
+  std::string_view in_;
+  std::size_t pos_ = 0;
+  std::string out_;
+};
+
 }  // namespace
 
 struct HttpServer::Impl {
   Operator& op;
   const AccessTokens& tokens;
   HttpOptions options;
-  httplib::Server server;
+  Listener server;
   std::vector<Route> routes;
   std::thread listener;
   std::atomic<int> port{0};
@@ -731,6 +777,14 @@ int HttpServer::start() {
 }
 
 int HttpServer::port() const { return impl_->port.load(); }
+
+std::string HttpServer::answer_raw(std::string_view request) {
+  auto& s = *impl_;
+  if (!s.hosts) s.hosts = std::make_unique<http::HostPolicy>(s.options.bind, s.options.port);
+  MemoryStream stream(request);
+  s.server.process(stream);
+  return stream.take_output();
+}
 
 void HttpServer::stop() {
   auto& s = *impl_;

@@ -16,6 +16,7 @@
 #include <cstddef>
 #include <memory>
 #include <string>
+#include <string_view>
 
 #include "armop/server/tokens.hpp"
 
@@ -48,6 +49,12 @@ class HttpServer {
   int start();
   /// The bound port (0 before start()).
   int port() const;
+  /// Answers one request given as the bytes a client sends (request line, headers, body) with
+  /// the bytes of the answer, in memory: the same httplib parser, gate and routes as a request on
+  /// a connection, without a socket (the HTTP fuzz target drives the server through it). Before
+  /// start(), Host and Origin are checked against options.bind and options.port. A streamed
+  /// answer (GET /api/events) ends after its head. Call from the owner's thread.
+  std::string answer_raw(std::string_view request);
   /// Closes the listener, ends every event stream and joins the pool. Idempotent.
   void stop();
 
