@@ -172,6 +172,10 @@ test('browser end to end: upload, plan, run, stop, history, CSV, viewer', { time
       await shot(page, '5-stopped-live');
       await page.click('#view-history');
       await page.waitForSelector('#history-table tbody tr .badge.stopped', { timeout: 20000 });
+      // The run's feedback mode is in its row (the encoders here: no camera on this server).
+      const stoppedRow = page.locator('#history-table tbody tr', { has: page.locator('.badge.stopped') }).first();
+      assert.equal(await stoppedRow.locator('.feedback').getAttribute('data-feedback'), 'encoder');
+      assert.match(await stoppedRow.locator('.feedback').textContent(), /encoders/);
       await shot(page, '5-stopped-history');
     });
 
@@ -282,6 +286,13 @@ test('browser on the emulated backend: backend, module states in words, reset an
         assert.match(words, /halted/, `module ${id}: ${words}`);
       }
       await shot(page, 'hw-1-modules');
+    });
+
+    await t.test('camera feedback is not offered on a hardware backend (the server refuses it there)', async () => {
+      await page.waitForSelector('#run-feedback[data-camera="hardware"]', { timeout: 15000 });
+      const options = await page.$$eval('#run-feedback option', (os) => os.map((o) => [o.value, o.disabled]));
+      assert.deepEqual(options, [['encoder', false], ['vision', true], ['fused', true]]);
+      assert.equal(await page.inputValue('#run-feedback'), 'encoder');
     });
 
     await t.test('an operator resets and homes a module from the status bar', async () => {
@@ -432,8 +443,9 @@ test('browser camera panel: live image, overlay toggle, measured angles, cycle d
     });
 
     await t.test('the run controls offer encoder, vision and fused feedback', async () => {
-      const options = await page.$$eval('#run-feedback option', (os) => os.map((o) => o.value));
-      assert.deepEqual(options, ['encoder', 'vision', 'fused']);
+      const options = await page.$$eval('#run-feedback option', (os) => os.map((o) => [o.value, o.disabled]));
+      assert.deepEqual(options, [['encoder', false], ['vision', false], ['fused', false]]);
+      assert.equal(await page.getAttribute('#run-feedback', 'data-camera'), 'offered');
       assert.equal(await page.inputValue('#run-feedback'), 'encoder');
     });
   });

@@ -273,8 +273,23 @@ function applyStatus(s) {
   $('st-faults-wrap').dataset.level = faults.length ? 'error' : 'ok';
   $('clear-fault').hidden = !(faults.length && isOperator());
   renderBackend(s.backend, l);
+  renderFeedbackChoices(s.backend);
   if (app.camera) app.camera.update(s);
   updateControls();
+}
+
+// Camera feedback closes the loop through the synthetic camera on the simulated plant only (the
+// server refuses it on hardware): on a hardware backend vision and fused are not offered.
+function renderFeedbackChoices(b) {
+  const sim = !b || b.kind === 'sim';
+  const select = $('run-feedback');
+  for (const o of select.options) {
+    if (o.value === 'encoder') continue;
+    o.disabled = !sim;
+    o.title = sim ? '' : `Camera feedback runs on the simulated backend only (this server drives ${b.kind})`;
+  }
+  if (!sim && select.value !== 'encoder') select.value = 'encoder';
+  select.dataset.camera = sim ? 'offered' : 'hardware';
 }
 
 // The backend in words, the cycle's CAN I/O share, and each PowerCube module's state bits with

@@ -21,6 +21,27 @@ export async function fetchAllSamples(api, runId, store, from = 0) {
   return s;
 }
 
+const DEG = 180 / Math.PI;
+
+/// A run's feedback in a few words: "encoders", or "vision: 501 frames, 0 lost".
+function feedbackWords(feedback, cam) {
+  const f = feedback || 'encoder';
+  if (f === 'encoder') return 'encoders';
+  if (!cam) return f;
+  return `${f}: ${cam.frames} frames, ${cam.lost} lost${cam.held ? `, ${cam.held} held` : ''}`;
+}
+
+/// The camera's figures of a run (metrics.camera) for a tooltip.
+function cameraTitle(cam) {
+  if (!cam) return '';
+  const dev = cam.max_abs_deviation || [];
+  const err = cam.max_abs_camera_error || [];
+  return [`oldest frame read ${fmt.ms(cam.max_frame_age, 1)} ms after its exposure`,
+    dev.length ? `vision vs encoders (eq. 35): max ${(dev[0] * DEG).toFixed(3)}° / ${(dev[1] * DEG).toFixed(3)}°` : '',
+    err.length ? `camera vs truth: max ${(err[0] * DEG).toFixed(3)}° / ${(err[1] * DEG).toFixed(3)}°` : '',
+    cam.last_lost_reason ? `last lost: ${cam.last_lost_reason}` : ''].filter(Boolean).join('\n');
+}
+
 export class History {
   constructor(api, ctx) {
     this.api = api;
@@ -67,7 +88,9 @@ export class History {
         })),
         h('td', { class: 'mono', title: `${r.id}\nplan ${r.plan_id || '–'}` }, fmt.short(r.id)),
         h('td', {}, fmt.time(r.started_ms)),
-        h('td', { class: 'wrap' }, [s.controller || '–', s.prediction && s.controller === 'mpc' ? ` (${s.prediction})` : ''].join('')),
+        h('td', { class: 'wrap' }, [s.controller || '–', s.prediction && s.controller === 'mpc' ? ` (${s.prediction})` : ''].join(''),
+          h('span', { class: 'muted feedback', dataset: { feedback: s.feedback || 'encoder' }, title: cameraTitle(m.camera) },
+            ` · ${feedbackWords(s.feedback, m.camera)}`)),
         h('td', { class: 'num' }, s.dt ? `${(s.dt * 1e3).toFixed(0)} ms` : '–'),
         h('td', {}, h('span', { class: `badge ${r.outcome}`, title: r.stop_reason || '' },
           OUTCOME_WORDS[r.outcome] || r.outcome || '–'),
@@ -140,6 +163,13 @@ export class History {
       ['outcome', (r) => r.outcome, null],
       ['controller', (r) => (r.settings || {}).controller, null],
       ['period dt [ms]', (r) => ((r.settings || {}).dt ? (r.settings.dt * 1e3).toFixed(0) : '–'), null],
+      ['feedback', (r) => (r.settings || {}).feedback || 'encoder', null],
+      ['camera frames / lost', (r) => { const c = (r.metrics || {}).camera;
+        return c ? `${c.frames} / ${c.lost}` : '–'; }, null],
+      ['oldest frame [ms]', (r) => { const c = (r.metrics || {}).camera;
+        return c ? c.max_frame_age * 1e3 : NaN; }, 'low'],
+      ['eq. 35 max dα / dβ [°]', (r) => { const d = ((r.metrics || {}).camera || {}).max_abs_deviation;
+        return d ? `${(d[0] * DEG).toFixed(3)} / ${(d[1] * DEG).toFixed(3)}` : '–'; }, null],
       ['max e_ee [mm]', (r) => (r.metrics || {}).max_e_ee * 1e3, 'low'],
       ['rms e_ee [mm]', (r) => (r.metrics || {}).rms_e_ee * 1e3, 'low'],
       ['max e_ee true [mm]', (r) => (r.metrics || {}).max_e_ee_true * 1e3, 'low'],
