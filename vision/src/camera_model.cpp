@@ -109,6 +109,21 @@ namespace {
   throw ConfigError(path + ": " + (key.empty() ? "" : key + ": ") + problem);
 }
 
+/// An !!opencv-matrix node states its size before its data, and OpenCV allocates what the size
+/// says before it reads one number: a calibration file's matrices are a few numbers, so a node
+/// that claims more is refused before OpenCV allocates (a claimed 10^9 x 10^9 would abort).
+void check_matrix_size(const cv::FileNode& node, const std::string& path, const char* key) {
+  if (!node.isMap()) return;  // not a matrix: OpenCV's reader refuses it
+  constexpr int kMaxSide = 16;
+  for (const char* side : {"rows", "cols"}) {
+    const cv::FileNode n = node[side];
+    if (!n.isInt() || static_cast<int>(n) < 0 || static_cast<int>(n) > kMaxSide) {
+      file_error(path, key,
+                 std::string(side) + " must be an integer 0.." + std::to_string(kMaxSide));
+    }
+  }
+}
+
 cv::Mat read_matrix(const cv::FileStorage& fs, const std::string& path, const char* key, int rows,
                     int cols, bool required) {
   const cv::FileNode node = fs[key];
@@ -116,6 +131,7 @@ cv::Mat read_matrix(const cv::FileStorage& fs, const std::string& path, const ch
     if (required) file_error(path, key, "missing (an OpenCV calibration file names it)");
     return {};
   }
+  check_matrix_size(node, path, key);
   cv::Mat m;
   try {
     node >> m;
@@ -162,6 +178,12 @@ CameraModel read_camera_file(const std::string& path) {
     }
   } catch (const cv::Exception& e) {
     file_error(path, "", std::string("not an OpenCV FileStorage file (") + e.err + ")");
+  } catch (const ConfigError&) {
+    throw;
+  } catch (const std::exception& e) {
+    // OpenCV's parser lets a standard exception out on some malformed files (std::length_error
+    // for a broken map with duplicate keys, found by fuzzing).
+    file_error(path, "", std::string("not an OpenCV FileStorage file (") + e.what() + ")");
   }
   // OpenCV asserts (throws cv::Exception) where a node has another shape than the reader asks
   // for, e.g. a top level that is not a map: each becomes a ConfigError naming the file.
@@ -169,6 +191,10 @@ CameraModel read_camera_file(const std::string& path) {
     return read_camera_storage(fs, path);
   } catch (const cv::Exception& e) {
     file_error(path, "", std::string("not a camera file OpenCV can read (") + e.err + ")");
+  } catch (const ConfigError&) {
+    throw;
+  } catch (const std::exception& e) {
+    file_error(path, "", std::string("not a camera file OpenCV can read (") + e.what() + ")");
   }
 }
 
@@ -187,6 +213,7 @@ CameraModel read_camera_storage(const cv::FileStorage& fs, const std::string& pa
   if (!(k.fx > 0 && k.fy > 0)) file_error(path, "camera_matrix", "expected fx, fy > 0");
   const cv::FileNode dn = fs["distortion_coefficients"];
   if (dn.empty() || dn.isNone()) file_error(path, "distortion_coefficients", "missing");
+  check_matrix_size(dn, path, "distortion_coefficients");
   cv::Mat d;
   try {
     dn >> d;
