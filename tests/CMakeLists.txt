@@ -47,6 +47,7 @@ target_link_libraries(server_http_camera_test PRIVATE PkgConfig::HTTPLIB nlohman
 # --- end server_http_camera_test ---
 # --- server_http_abuse_test (owner: load) ---
 target_link_libraries(server_http_abuse_test PRIVATE PkgConfig::HTTPLIB nlohmann_json::nlohmann_json)
+target_link_libraries(server_connection_gate_test PRIVATE PkgConfig::HTTPLIB)
 # --- end server_http_abuse_test ---
 # --- server_http_security_test (owner: sec) ---
 target_link_libraries(server_http_security_test PRIVATE PkgConfig::HTTPLIB nlohmann_json::nlohmann_json)
