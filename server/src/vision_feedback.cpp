@@ -1,5 +1,7 @@
 #include "armop/server/vision_feedback.hpp"
 
+#include <atomic>
+#include <chrono>
 #include <cstdio>
 #include <cstring>
 
@@ -23,8 +25,12 @@ class SyntheticJointCamera final : public control::JointCamera {
 
   control::CameraShot shoot(const Vec2& q_start, const Vec2& q_end, double t_mid, double,
                             const Vec2* predicted) override {
+    const auto t0 = std::chrono::steady_clock::now();
     camera_.render(q_start, q_end, t_mid, frame_);
+    const double render = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     const vision::VisionMeasurement& m = tracker_.measure(frame_, predicted);
+    record_times(render + m.times.convert,
+                 m.times.threshold + m.times.morphology + m.times.centroids + m.times.pose);
     control::CameraShot shot;
     if (m.status != vision::MeasureStatus::Ok) {
       shot.reason = m.reason[0] != '\0' ? m.reason : "no measurement";
@@ -43,7 +49,26 @@ class SyntheticJointCamera final : public control::JointCamera {
     velocity_->reset();
   }
 
+  bool frame_times(double& acquisition, double& processing) const override {
+    if (!timed_.load(std::memory_order_acquire)) return false;
+    acquisition = acquisition_.load(std::memory_order_relaxed);
+    processing = processing_.load(std::memory_order_relaxed);
+    return true;
+  }
+
  private:
+  // An exponential mean over about the last ten frames (as the preview camera's figures).
+  void record_times(double acquisition, double processing) {
+    const bool any = timed_.load(std::memory_order_relaxed);
+    const double a = any ? acquisition_.load(std::memory_order_relaxed) : acquisition;
+    const double p = any ? processing_.load(std::memory_order_relaxed) : processing;
+    acquisition_.store(a + 0.1 * (acquisition - a), std::memory_order_relaxed);
+    processing_.store(p + 0.1 * (processing - p), std::memory_order_relaxed);
+    timed_.store(true, std::memory_order_release);
+  }
+  std::atomic<double> acquisition_{0.0}, processing_{0.0};
+  std::atomic<bool> timed_{false};
+
   vision::SyntheticCamera camera_;
   vision::MarkerTracker tracker_;
   std::unique_ptr<vision::VelocityEstimator> velocity_;

@@ -280,6 +280,22 @@ TEST_F(HttpCamera, RunsCloseTheLoopThroughTheCamera) {
     if (live["run"].is_object()) {
       EXPECT_EQ(live["run"]["feedback"], feedback) << live.dump();
     }
+    // While it runs, the cycle's camera parts (Figure 9) are the run's own camera's, not the
+    // preview's: they appear once its first frames are measured.
+    bool run_camera = false;
+    for (int i = 0; i < 400 && !run_camera; ++i) {
+      const json s = status();
+      if (!s["run"].is_object()) break;
+      const json& cycle = s["loop"]["cycle"];
+      if (cycle.value("camera_source", "") == "run") {
+        run_camera = true;
+        EXPECT_GT(cycle["acquisition"].get<double>(), 0.0) << cycle.dump();
+        EXPECT_GT(cycle["image_processing"].get<double>(), 0.0) << cycle.dump();
+      } else {
+        std::this_thread::sleep_for(std::chrono::milliseconds(25));
+      }
+    }
+    EXPECT_TRUE(run_camera) << "the cycle never showed the run's camera";
     const json ended = wait_for_end(id);
     EXPECT_EQ(ended["settings"].value("feedback", ""), feedback) << ended.dump();
     EXPECT_TRUE(ended["settings"].contains("camera")) << ended.dump();

@@ -425,6 +425,8 @@ test('browser camera panel: live image, overlay toggle, measured angles, cycle d
       await page.waitForSelector('#camera-cycle-legend li[data-part="image_processing"]', { timeout: 15000 });
       assert.ok(Number(await page.$eval('#camera-cycle', (c) => c.dataset.total)) > 0, 'the doughnut has no total');
       assert.match(await page.textContent('#camera-cycle-legend'), /acquisition [0-9.]+ ms/);
+      // No run: the camera parts are the preview camera's (a camera run shows its own).
+      assert.equal(await page.$eval('#camera-cycle', (c) => c.dataset.source), 'preview');
       await page.$eval('#camera-card', (el) => el.scrollIntoView());
       await shot(page, 'camera-1-overlay');
     });

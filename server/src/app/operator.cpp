@@ -461,7 +461,9 @@ struct Operator::Impl {
   // The camera (its own thread; last, so that it stops before what its truth reader reads).
   std::unique_ptr<CameraService> camera;
   void open_camera();
-  json cycle_doc(const StateSnapshot::Values& v) const;
+  // `run_camera`: the camera run's own frame times (acquisition, processing), when it has them.
+  json cycle_doc(const StateSnapshot::Values& v,
+                 const std::optional<std::pair<double, double>>& run_camera) const;
 };
 
 namespace {
@@ -635,8 +637,13 @@ void Operator::Impl::open_camera() {
 
 // The paper's Figure 9: what one sampling instance costs, by part. With the camera on its own
 // thread the parts overlap in time rather than add up; the shares say where the work goes.
-json Operator::Impl::cycle_doc(const StateSnapshot::Values& v) const {
-  const CameraService::CycleTimes c = camera ? camera->cycle_times() : CameraService::CycleTimes{};
+json Operator::Impl::cycle_doc(const StateSnapshot::Values& v,
+                               const std::optional<std::pair<double, double>>& run_camera) const {
+  // During a camera run, the run's own camera (rendered and measured in the loop) is the cycle's;
+  // otherwise the preview camera's figures.
+  CameraService::CycleTimes c = camera ? camera->cycle_times() : CameraService::CycleTimes{};
+  if (run_camera) c = {run_camera->first, run_camera->second};
+  const char* source = run_camera ? "run" : camera ? "preview" : "none";
   const double controller = v[StateSnapshot::STEP], io = v[StateSnapshot::IO];
   const double total = c.acquisition + c.processing + controller + io;
   auto share = [total](double x) { return total > 0 ? x / total : 0.0; };
@@ -645,6 +652,7 @@ json Operator::Impl::cycle_doc(const StateSnapshot::Values& v) const {
               {"controller", controller},
               {"io", io},
               {"total", total},
+              {"camera_source", source},
               {"shares",
                {{"acquisition", share(c.acquisition)},
                 {"image_processing", share(c.processing)},
@@ -1381,9 +1389,14 @@ json Operator::Impl::status_doc() const {
                  {"q_true", json::array({v[StateSnapshot::QT1], v[StateSnapshot::QT2]})}};
   json run_doc = nullptr;
   std::string reason;
+  std::optional<std::pair<double, double>> run_camera;
   {
     std::lock_guard<std::mutex> lock(runs_mutex);
     reason = last_stop_reason;
+    double acquisition = 0.0, processing = 0.0;
+    if (current && current->camera && current->camera->frame_times(acquisition, processing)) {
+      run_camera.emplace(acquisition, processing);
+    }
     if (current) {
       const double k = v[StateSnapshot::RUN_K];
       const double total = static_cast<double>(std::max<std::size_t>(current->total_samples, 1));
@@ -1416,7 +1429,7 @@ json Operator::Impl::status_doc() const {
                 {"step_time", v[StateSnapshot::STEP]},
                 {"step_time_max", v[StateSnapshot::MAX_STEP]}};
   loop_doc["io_time"] = v[StateSnapshot::IO];
-  loop_doc["cycle"] = cycle_doc(v);
+  loop_doc["cycle"] = cycle_doc(v, run_camera);
   json faults = json::array();
   if (m == Mode::Fault) {
     if (idle_fault.load(std::memory_order_acquire)) {

@@ -92,6 +92,10 @@ export class CameraPanel {
     ctx.clearRect(0, 0, size, size);
     const total = cycle ? cycle.total : 0;
     canvas.dataset.total = String(total || 0);
+    // Whose camera figures: a camera run's own (rendered and measured in the loop) or the preview's.
+    const source = (cycle && cycle.camera_source) || 'none';
+    canvas.dataset.source = source;
+    legend.dataset.source = source;
     const c = size / 2;
     const r = size / 2 - 4;
     ctx.lineWidth = 22;
@@ -125,9 +129,15 @@ export class CameraPanel {
     ctx.textAlign = 'center';
     ctx.textBaseline = 'middle';
     ctx.fillText(`${fmt.ms(total, 1)} ms`, c, c);
+    const whose = source === 'run' ? 'the run\'s camera' : source === 'preview' ? 'the preview camera' : 'no camera';
     canvas.title = period
-      ? `one sampling instance: ${fmt.ms(total, 2)} ms of work (the loop period is ${fmt.ms(period, 0)} ms)`
+      ? `one sampling instance: ${fmt.ms(total, 2)} ms of work (the loop period is ${fmt.ms(period, 0)} ms); acquisition and image processing of ${whose}`
       : '';
+    const note = document.createElement('li');
+    note.className = 'muted';
+    note.dataset.source = source;
+    note.textContent = source === 'run' ? 'camera: this run\'s' : 'camera: preview';
+    legend.append(note);
   }
 
   schedule() {

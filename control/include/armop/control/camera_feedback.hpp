@@ -86,6 +86,15 @@ class JointCamera {
                            const Vec2* predicted) = 0;
   /// Forget tracking and velocity history (a new run).
   virtual void reset() = 0;
+  /// What a frame has recently cost [s]: getting it (render or grab, and the colour conversion)
+  /// and measuring it (threshold, morphology, centroids, pose), for the cycle's shares (the
+  /// paper's Figure 9). False before the first frame or when the camera does not time itself.
+  /// Safe to call from another thread while the loop shoots.
+  virtual bool frame_times(double& acquisition, double& processing) const {
+    (void)acquisition;
+    (void)processing;
+    return false;
+  }
 };
 
 /// A time-stamped joint state history in a fixed ring: values between samples by cubic Hermite
