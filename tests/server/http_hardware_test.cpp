@@ -6,7 +6,11 @@
 // viewers may not; a bad --backend or --fault is refused before anything starts.
 //
 // Waiting loops have generous bounds that only keep a broken server from hanging the suite; no
-// assertion depends on how fast anything is.
+// assertion depends on how fast anything is. One premise depends on the host: the emulated modules
+// halt themselves when the loop's watchdog refresh is 100 ms late, so a host that stalls the
+// real-time loop for that long (seen on a starved 2-core VM) ends a run with the modules' watchdog
+// before the injected fault. The fault tests recognise that case by the loop's own missed
+// deadlines and skip with the figures instead of asserting about a fault that never got its turn.
 #include <gtest/gtest.h>
 #include <httplib.h>
 
@@ -91,6 +95,21 @@ class HttpHardware : public ::testing::Test {
     EXPECT_TRUE(r && r->status == 200);
     return r && r->status == 200 ? body_of(r) : json();
   }
+  /// True when `why` is the modules' watchdog and the loop itself reports the stall that explains
+  /// it: refreshes are at most 40 ms apart, so the 100 ms watchdog needs a stall of >= 60 ms, i.e.
+  /// at least two missed 20 ms deadlines. A watchdog without such a stall is a real failure.
+  bool host_stalled_the_loop(const json& run) {
+    const auto r = run.find("stop_reason");
+    return r != run.end() && r->is_string() && host_stalled_the_loop(r->get<std::string>());
+  }
+  bool host_stalled_the_loop(const std::string& why) {
+    if (why.find("watchdog") == std::string::npos) return false;
+    const json loop = status()["loop"];
+    stall_note_ = "the host stalled the real-time loop (missed deadlines " +
+                  loop["missed_deadlines"].dump() + ", max lateness " +
+                  loop["lateness_max"].dump() + " s), so the modules' watchdog fired first: " + why;
+    return loop["missed_deadlines"].get<std::uint64_t>() >= 2;
+  }
   httplib::Result post(const std::string& path, const httplib::Headers& who) {
     return client().Post(path, who, "", "application/json");
   }
@@ -98,6 +117,7 @@ class HttpHardware : public ::testing::Test {
   std::filesystem::path dir_;
   std::unique_ptr<ServeProcess> server_;
   httplib::Headers op_, viewer_;
+  std::string stall_note_;
 };
 
 std::size_t column(const json& s, const std::string& name) {
@@ -127,10 +147,9 @@ TEST_F(HttpHardware, StatusNamesTheEmulatedBackendAndEachModulesStateInWords) {
     EXPECT_FALSE(m["error"].get<bool>()) << m.dump();
   }
   EXPECT_EQ(st["robot"]["mode"], "braked");
-  // The idle loop reads the modules every cycle: the I/O share is there and within the period.
-  const double io = st["loop"]["io_time"].get<double>();
-  EXPECT_GT(io, 0.0);
-  EXPECT_LT(io, st["loop"]["period"].get<double>());
+  // The idle loop reads the modules every cycle: the I/O share is there (how long it takes is
+  // the benchmark's business, not a test's).
+  EXPECT_GT(st["loop"]["io_time"].get<double>(), 0.0);
 }
 
 TEST_F(HttpHardware, ARunCompletesOnTheEmulatedModulesWithTheCanIoInEverySample) {
@@ -139,6 +158,7 @@ TEST_F(HttpHardware, ARunCompletesOnTheEmulatedModulesWithTheCanIoInEverySample)
   ASSERT_FALSE(plan_id.empty());
   const std::string run_id = start_run(plan_id);
   const json run = wait_for_end(run_id);
+  if (host_stalled_the_loop(run)) GTEST_SKIP() << stall_note_;
   EXPECT_EQ(run["outcome"], "completed") << run.dump();
   // Tracking through the emulated modules (approach first from the rest pose): the run's own
   // figure, bounded loosely (the in-process simulation of this move stays well under it).
@@ -148,7 +168,6 @@ TEST_F(HttpHardware, ARunCompletesOnTheEmulatedModulesWithTheCanIoInEverySample)
   const std::size_t io = column(s, "io_us");
   for (const json& row : s["rows"]) {
     ASSERT_GT(row[io].get<double>(), 0.0) << row.dump();
-    ASSERT_LT(row[io].get<double>(), 20e3) << row.dump();  // within the 20 ms period
   }
   // Idle again afterwards: the scene holds the arm (server.idle), modules without error bits.
   const json st = status();
@@ -171,6 +190,7 @@ TEST_F(HttpHardware, AnInjectedFaultEndsTheRunFaultedHaltedAndResetAndHomeClearI
   ASSERT_LT(started_after, 10.0) << "planning took too long on this machine; raise after=12s";
   ASSERT_EQ(run["outcome"], "faulted") << run.dump();
   const std::string reason = run["stop_reason"];
+  if (host_stalled_the_loop(reason)) GTEST_SKIP() << stall_note_;
   EXPECT_NE(reason.find("module 2"), std::string::npos) << reason;
   EXPECT_NE(reason.find("following error"), std::string::npos) << reason;
 
@@ -245,6 +265,7 @@ TEST_F(HttpHardware, AFaultWhileHoldingBetweenRunsHaltsTheArmAndSaysWhy) {
   start({"--backend", "emulated", "--fault", "power-fault,module=1,after=10s"});
   const std::string plan_id = plan(2.0);
   const json run = wait_for_end(start_run(plan_id));
+  if (host_stalled_the_loop(run)) GTEST_SKIP() << stall_note_;
   ASSERT_EQ(run["outcome"], "completed") << run.dump();
   json st;
   for (int i = 0; i < 600; ++i) {
@@ -255,6 +276,7 @@ TEST_F(HttpHardware, AFaultWhileHoldingBetweenRunsHaltsTheArmAndSaysWhy) {
   ASSERT_EQ(st["robot"]["mode"], "fault") << st.dump();
   ASSERT_FALSE(st["faults"].empty());
   const std::string why = st["faults"][0];
+  if (host_stalled_the_loop(why)) GTEST_SKIP() << stall_note_;
   EXPECT_NE(why.find("between runs"), std::string::npos) << why;
   EXPECT_NE(why.find("module 1"), std::string::npos) << why;
   EXPECT_TRUE(module(st, 1)["halted"].get<bool>()) << st["backend"].dump();
