@@ -450,5 +450,34 @@ test('browser camera panel: live image, overlay toggle, measured angles, cycle d
       assert.equal(await page.getAttribute('#run-feedback', 'data-camera'), 'offered');
       assert.equal(await page.inputValue('#run-feedback'), 'encoder');
     });
+
+    await t.test('a vision run: the doughnut shows the run\'s own camera, history its feedback and frames', async () => {
+      // Plan and start through the API (same origin, the operator's token), watch in the page.
+      const token = new URL(urls.operator).searchParams.get('token');
+      const id = await page.evaluate(async (tok) => {
+        const call = async (method, url, body) => {
+          const r = await fetch(url, { method, headers: { Authorization: `Bearer ${tok}`, 'Content-Type': 'application/json' }, body: body && JSON.stringify(body) });
+          const j = await r.json();
+          if (!r.ok) throw new Error(`${method} ${url}: ${r.status} ${JSON.stringify(j)}`);
+          return j;
+        };
+        const plan = await call('POST', '/api/plans', { from: [0.6, 0.2], to: [0.0, 1.0636], duration: 6 });
+        for (let i = 0; i < 600; i++) {
+          const p = await call('GET', `/api/plans/${plan.id}`);
+          if (p.status === 'done') break;
+          await new Promise((res) => setTimeout(res, 100));
+        }
+        return (await call('POST', '/api/runs', { plan_id: plan.id, feedback: 'vision' })).id;
+      }, token);
+      await page.waitForFunction(() => document.querySelector('#camera-cycle').dataset.source === 'run', null, { timeout: 30000 });
+      await page.$eval('#camera-card', (el) => el.scrollIntoView());
+      await shot(page, 'camera-2-vision-run');
+      await page.waitForFunction(() => !/running|stopping/.test(document.querySelector('#st-mode').textContent), null, { timeout: 60000 });
+      await page.click('#view-history');
+      const row = page.locator(`#history-table tbody tr[data-run="${id}"]`);
+      await row.locator('.feedback[data-feedback="vision"]').waitFor({ timeout: 20000 });
+      assert.match(await row.locator('.feedback').textContent(), /vision: [1-9][0-9]* frames, 0 lost/);
+      await shot(page, 'camera-3-vision-history');
+    });
   });
 });
