@@ -7,6 +7,8 @@
 
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
+#include <filesystem>
 #include <string>
 
 #include "armop/model/config_reader.hpp"
@@ -19,7 +21,9 @@ const std::string& input_path() {
   static const std::string path = [] {
     char tmpl[] = "/tmp/armop-calibration-fuzz-XXXXXX";
     if (::mkdtemp(tmpl) == nullptr) armop::fuzz::violated("mkdtemp failed");
-    return std::string(tmpl) + "/camera.yaml";
+    static const std::string dir = tmpl;
+    std::atexit([] { std::filesystem::remove_all(dir); });
+    return dir + "/camera.yaml";
   }();
   return path;
 }
@@ -34,6 +38,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   std::fclose(f);
   try {
     const armop::vision::CameraModel m = armop::vision::read_camera_file(path);
+    if (std::getenv("ARMOP_FUZZ_TRACE") != nullptr) std::fprintf(stderr, "  read\n");
     const armop::vision::Intrinsics& k = m.intrinsics;
     ARMOP_FUZZ_CHECK(k.width > 0 && k.height > 0);
     ARMOP_FUZZ_CHECK(std::isfinite(k.fx) && std::isfinite(k.fy) && k.fx > 0 && k.fy > 0);
@@ -44,6 +49,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
       ARMOP_FUZZ_CHECK(std::abs(m.R.determinant() - 1.0) < 1e-3);
     }
   } catch (const armop::ConfigError& e) {
+    if (std::getenv("ARMOP_FUZZ_TRACE") != nullptr) std::fprintf(stderr, "  %s\n", e.what());
     ARMOP_FUZZ_CHECK(std::string(e.what()).find(path) != std::string::npos);
   }
   return 0;

@@ -7,7 +7,7 @@
 // Promised, for every input:
 //  - the answer is an HTTP/1.1 response with a status line;
 //  - never 500 (an escaped exception or an internal error on bad input);
-//  - every API error answer (4xx/5xx) has a JSON body with "kind";
+//  - every JSON error answer (4xx/5xx) has a JSON body with "kind" (HEAD answers have no body);
 //  - no API answer is 2xx unless the request carries a token, and none creates something (201,
 //    202) unless it carries the operator token.
 // The seeds (corpus/http) and the dictionary (http.dict) use the fixed tokens below.
@@ -131,7 +131,9 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   const std::string_view body = std::string_view(answer).substr(head_end + 4);
   // Every /api answer says no-store; the user interface's files do not.
   const bool api = contains(head, "Cache-Control: no-store");
-  if (status >= 400 && contains(head, "Content-Type: application/json")) {
+  // A HEAD answer carries the headers of the GET answer without its body.
+  const bool head_request = request.rfind("HEAD ", 0) == 0;
+  if (status >= 400 && !head_request && contains(head, "Content-Type: application/json")) {
     const auto j = nlohmann::json::parse(body, nullptr, false);
     ARMOP_FUZZ_CHECK(j.is_object() && j.contains("kind") && j["kind"].is_string());
   }

@@ -3,9 +3,11 @@
 #include <Eigen/LU>
 #include <cmath>
 #include <ctime>
+#include <cstdint>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <limits>
 #include <opencv2/core.hpp>
 
@@ -171,9 +173,26 @@ CameraModel read_camera_file(const std::string& path) {
   if (!std::filesystem::exists(path)) {
     throw ConfigError(path + ": calibration file not found", ErrorKind::Io);
   }
+  // Read here and handed to OpenCV from memory, after two checks OpenCV 4.6's parsers lack: a
+  // camera file is a few kilobytes of text; NUL bytes crashed its XML parser (fuzzing).
+  constexpr std::uintmax_t kMaxBytes = std::uintmax_t{1} << 20;
+  std::error_code ec;
+  const std::uintmax_t size = std::filesystem::file_size(path, ec);
+  if (ec) throw ConfigError(path + ": cannot read the calibration file", ErrorKind::Io);
+  if (size > kMaxBytes) file_error(path, "", "larger than 1 MiB: not a calibration file");
+  std::string text;
+  {
+    std::ifstream in(path, std::ios::binary);
+    text.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+    if (in.bad()) throw ConfigError(path + ": cannot read the calibration file", ErrorKind::Io);
+  }
+  if (text.find('\0') != std::string::npos) {
+    file_error(path, "", "contains NUL bytes: not a text calibration file");
+  }
+  if (text.find_first_not_of(" \t\r\n") == std::string::npos) file_error(path, "", "empty file");
   cv::FileStorage fs;
   try {
-    if (!fs.open(path, cv::FileStorage::READ)) {
+    if (!fs.open(text, cv::FileStorage::READ | cv::FileStorage::MEMORY)) {
       throw ConfigError(path + ": cannot read the calibration file", ErrorKind::Io);
     }
   } catch (const cv::Exception& e) {
