@@ -1626,7 +1626,10 @@ nlohmann::json Operator::add_path(std::string_view svg, const std::string& name)
   }
   const std::string stored_name = name.empty() ? "drawing.svg" : name;
   json info{{"candidates", candidates}};
-  const std::string id = impl_->store.insert_path(stored_name, std::string(svg), info.dump());
+  // The candidates quote the drawing (ids, labels, parser messages with an excerpt): bytes that
+  // are not UTF-8 are replaced, never thrown about (a 500 found by the HTTP fuzz target).
+  const std::string id = impl_->store.insert_path(
+      stored_name, std::string(svg), info.dump(-1, ' ', false, json::error_handler_t::replace));
   impl_->hub.publish("path", json{{"id", id}, {"event", "created"}}.dump());
   return path(id);
 }
