@@ -476,6 +476,15 @@ bool HttpServer::Impl::read_body(Request& r, const Route& route,
   auto& res = r.res;
   const std::string type = http::media_type(r.http.get_header_value("Content-Type"));
   const bool multipart = type == "multipart/form-data";
+  // httplib reads a body as a form only for the lower-case spelling; handing it another spelling
+  // as a form called an empty callback inside httplib (a 500 found by the HTTP fuzz target).
+  if (multipart && !r.http.is_multipart_form_data()) {
+    send_error(res, 415, "invalid_request",
+               "write the media type as 'multipart/form-data' (lower case) for a form upload",
+               "Content-Type");
+    res.set_header("Connection", "close");
+    return false;
+  }
   if (route.body == BodyKind::Svg && !multipart && type != "image/svg+xml" &&
       type != "application/xml" && type != "text/xml") {
     send_error(res, 415, "invalid_request",
