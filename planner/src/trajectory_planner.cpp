@@ -263,6 +263,16 @@ Trajectory sample_spline(const RobotParams& model, const JointSpline& spline, do
   Trajectory traj;
   traj.dt = dt;
   const double T = spline.duration();
+  // A trajectory is held in memory sample by sample: a duration (or time_scale) of 1e100 s must
+  // be refused, not cast to a sample count (undefined beyond size_t; found by the HTTP fuzz
+  // target). 10^7 samples are 5.5 h at 2 ms.
+  constexpr double kMaxSamples = 1e7;
+  if (!(T / dt < kMaxSamples)) {
+    std::ostringstream msg;
+    msg << "the trajectory would last " << T << " s, more than " << kMaxSamples
+        << " samples at dt = " << dt << " s";
+    throw PlanningError(msg.str(), "duration", ErrorKind::InvalidInput);
+  }
   std::size_t n = static_cast<std::size_t>(std::floor(T / dt + 1e-9));
   if (n * dt < T - 1e-12) ++n;  // one more sample so the trajectory reaches the end, at rest
   traj.samples.reserve(n + 1);
