@@ -132,7 +132,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   // Every /api answer says no-store; the user interface's files do not.
   const bool api = contains(head, "Cache-Control: no-store");
   // A HEAD answer carries the headers of the GET answer without its body.
-  const bool head_request = request.rfind("HEAD ", 0) == 0;
+  // (httplib skips leading white space of the request line: look for HEAD near its start.)
+  const bool head_request = request.substr(0, 16).find("HEAD") != std::string_view::npos;
   if (status >= 400 && !head_request && contains(head, "Content-Type: application/json")) {
     const auto j = nlohmann::json::parse(body, nullptr, false);
     ARMOP_FUZZ_CHECK(j.is_object() && j.contains("kind") && j["kind"].is_string());
