@@ -549,6 +549,12 @@ bool HttpServer::Impl::read_body(Request& r, const Route& route,
       send_error(res, 400, "invalid_request", "the form has no field 'file'", "file");
       return false;
     }
+  } else if (r.http.is_multipart_form_data()) {
+    // A form sent to a route that takes none: httplib hands a form only to a reader with a part
+    // callback (without one it called an empty callback: a 500 found by the HTTP fuzz target).
+    // Read it, bounded, and drop it; the route then answers as it does without a body.
+    ok = (*reader)([](const httplib::MultipartFormData&) { return true; },
+                   [&](const char*, std::size_t n) { return count(n); });
   } else {
     ok = (*reader)([&](const char* data, std::size_t n) {
       if (!count(n)) return false;
