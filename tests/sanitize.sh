@@ -31,27 +31,29 @@ status=0
 
 part() {  # name, flags, sanitizer runtime options variable, ctest filter
   local name=$1 flags=$2 filter=$3 dir=$prefix-$1 start=$SECONDS
+  local log=$dir/sanitize.log  # inside the build directory (ignored by git)
+  mkdir -p "$dir"
   echo "== $name: building in $dir"
   if ! cmake -S "$root" -B "$dir" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DARMOP_BUILD_BENCH=OFF \
       "${launcher[@]}" -DCMAKE_CXX_FLAGS="$flags -fno-omit-frame-pointer" \
-      -DCMAKE_EXE_LINKER_FLAGS="$flags" >"$dir.log" 2>&1 ||
-     ! cmake --build "$dir" -j"$jobs" >>"$dir.log" 2>&1; then
-    echo "== $name: BUILD FAILED after $((SECONDS - start)) s (see $dir.log)"
-    tail -20 "$dir.log"
+      -DCMAKE_EXE_LINKER_FLAGS="$flags" >"$log" 2>&1 ||
+     ! cmake --build "$dir" -j"$jobs" >>"$log" 2>&1; then
+    echo "== $name: BUILD FAILED after $((SECONDS - start)) s (see $log)"
+    tail -20 "$log"
     status=1
     return
   fi
   echo "== $name: built in $((SECONDS - start)) s; running ctest ${filter:+-R '$filter'}"
   local args=(--test-dir "$dir" --output-on-failure "${ctest_extra[@]}")
   [ -n "$filter" ] && args+=(-R "$filter")
-  if ctest "${args[@]}" >>"$dir.log" 2>&1; then
+  if ctest "${args[@]}" >>"$log" 2>&1; then
     echo "== $name: PASSED, $((SECONDS - start)) s in all"
   else
     echo "== $name: FAILED, $((SECONDS - start)) s in all; failures:"
-    grep -E "^\s*[0-9]+ - |(Failed|\*\*\*Exception|Timeout)" "$dir.log" | tail -30
+    grep -E "^\s*[0-9]+ - |(Failed|\*\*\*Exception|Timeout)" "$log" | tail -30
     status=1
   fi
-  grep -E "tests passed|tests failed" "$dir.log" | tail -1
+  grep -E "tests passed|tests failed" "$log" | tail -1
 }
 
 export ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1:abort_on_error=1}
