@@ -56,6 +56,16 @@ TEST(SceneConfig, UnknownKeyIsRejectedWithTheKnownKeys) {
   EXPECT_NE(e.find("m1"), std::string::npos) << e;
 }
 
+TEST(SceneConfig, AListOrMappingAsAKeyIsAConfigErrorNamingTheLine) {
+  // YAML allows complex keys; the reader used to let yaml-cpp's own exception escape (found by
+  // the scene fuzz target).
+  const std::string list_key = error_of("robot:\n  l1: 0.4\n  ? [a, b]\n  : 1\n");
+  EXPECT_NE(list_key.find("scene.yaml:3: a key must be a plain name"), std::string::npos)
+      << list_key;
+  const std::string map_key = error_of("robot:\n  {x: 1}: 2\n");
+  EXPECT_NE(map_key.find("a key must be a plain name"), std::string::npos) << map_key;
+}
+
 TEST(SceneConfig, MissingSectionAndBadValuesAreRejected) {
   EXPECT_NE(error_of("name: x\n").find("robot: missing required key"), std::string::npos);
   EXPECT_NE(error_of("robot:\n  m1: -4\n").find("robot.m1: expected a number > 0"),

@@ -72,12 +72,23 @@ ConfigNode ConfigNode::load_file(const std::string& path) {
 
 namespace {
 
-YAML::Node merged(const YAML::Node& base, const YAML::Node& over) {
+/// A mapping's key as text. YAML allows a list or a mapping as a key (`? [a, b]: 1`); no armop
+/// file has such keys, and yaml-cpp would throw its own exception converting one.
+std::string key_text(const YAML::Node& key, const std::string& source) {
+  if (!key.IsScalar()) {
+    const int line = key.Mark().line >= 0 ? key.Mark().line + 1 : 0;
+    throw ConfigError(source + ":" + std::to_string(line) +
+                      ": a key must be a plain name, not a list or mapping");
+  }
+  return key.Scalar();
+}
+
+YAML::Node merged(const YAML::Node& base, const YAML::Node& over, const std::string& source) {
   if (!base.IsMap() || !over.IsMap()) return YAML::Clone(over);
   YAML::Node out = YAML::Clone(base);
   for (const auto& kv : over) {
-    const std::string key = kv.first.as<std::string>();
-    out[key] = out[key].IsDefined() ? merged(out[key], kv.second) : YAML::Clone(kv.second);
+    const std::string key = key_text(kv.first, source);
+    out[key] = out[key].IsDefined() ? merged(out[key], kv.second, source) : YAML::Clone(kv.second);
   }
   return out;
 }
@@ -112,7 +123,7 @@ YAML::Node load_chain(const std::string& path, int depth, std::vector<std::strin
       (!ext.Scalar().empty() && ext.Scalar()[0] == '/') ? ext.Scalar() : dir + ext.Scalar();
   YAML::Node base = load_chain(base_path, depth + 1, chain);
   root.remove("extends");
-  return merged(base, root);
+  return merged(base, root, path);
 }
 
 }  // namespace
@@ -290,7 +301,7 @@ std::vector<ConfigNode> ConfigNode::mapping_list(std::string_view key) const {
 
 void ConfigNode::expect_only(const std::vector<std::string>& known) const {
   for (const auto& kv : *node_) {
-    const std::string k = kv.first.as<std::string>();
+    const std::string k = key_text(kv.first, *source_);
     if (std::find(known.begin(), known.end(), k) == known.end()) {
       const int line = kv.first.Mark().line >= 0 ? kv.first.Mark().line + 1 : line_of("");
       throw ConfigError(*source_ + ":" + std::to_string(line) + ": " + key_path(k) +
