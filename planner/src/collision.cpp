@@ -162,13 +162,18 @@ void require_supported(const Assimp::Importer& importer, const std::string& ext,
 
 }  // namespace
 
+// ValidateDataStructure runs before the other steps and refuses a scene whose faces index
+// vertices it does not have: without it assimp 5.2's triangulation asserts (aborts the process)
+// on such a file (an OFF face naming vertex 10 of 4, found by the mesh fuzz target).
+constexpr unsigned kImportSteps = aiProcess_ValidateDataStructure | aiProcess_Triangulate;
+
 LoadedMesh load_mesh_file(const std::string& path) {
   std::error_code ec;
   if (!std::filesystem::exists(path, ec)) throw MeshError(path + ": no such file");
   if (!std::filesystem::is_regular_file(path, ec)) throw MeshError(path + ": not a regular file");
   Assimp::Importer importer;
   require_supported(importer, std::filesystem::path(path).extension().string(), path);
-  return mesh_of_scene(importer.ReadFile(path, aiProcess_Triangulate), importer, path);
+  return mesh_of_scene(importer.ReadFile(path, kImportSteps), importer, path);
 }
 
 LoadedMesh load_mesh_bytes(std::string_view bytes, const std::string& extension,
@@ -179,7 +184,7 @@ LoadedMesh load_mesh_bytes(std::string_view bytes, const std::string& extension,
   // assimp's hint is the extension without its dot.
   const std::string hint = extension.substr(extension.front() == '.' ? 1 : 0);
   return mesh_of_scene(importer.ReadFileFromMemory(bytes.data(), bytes.size(),
-                                                   aiProcess_Triangulate, hint.c_str()),
+                                                   kImportSteps, hint.c_str()),
                        importer, source_name);
 }
 

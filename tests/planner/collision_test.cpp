@@ -212,7 +212,12 @@ TEST(Collision, BrokenMeshesAreRefusedNamingTheFile) {
   test::write_text(dir / "garbage.obj", "this is not a mesh\n\x01\x02\x03");
   test::write_text(dir / "nothing.obj", "# only a comment\nv 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\n");
   test::write_text(dir / "x.foo", "solid x\nendsolid x\n");
-  for (const char* name : {"missing.stl", "empty.stl", "garbage.obj", "nothing.obj", "x.foo"}) {
+  // Four faces declared, three given, one naming vertex 10 of 4: assimp's triangulation used to
+  // abort the process on it (found by the mesh fuzz target).
+  test::write_text(dir / "bad-index.off", "OFF\n4 4 6\n0 0 0\n1 0 02 1\n3 0 1 3\n3 0 3 2\n"
+                                          "3 10 1 3\n3 0 3 2\n3 1 2 3\n");
+  for (const char* name :
+       {"missing.stl", "empty.stl", "garbage.obj", "nothing.obj", "x.foo", "bad-index.off"}) {
     SCOPED_TRACE(name);
     const std::string path = (dir / name).string();
     try {
