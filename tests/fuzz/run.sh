@@ -33,8 +33,10 @@ cmake --build "$build" -j"$jobs" --target "${targets[@]/%/_fuzz}" >"$build/fuzz-
 
 # Per-target libFuzzer options. mesh: assimp 5.2's STL importer itself loses its half-built
 # aiNode and aiMesh (1 144 + 1 320 bytes) on some malformed ASCII files (tests/fuzz/regressions/mesh/
-# has one); that is inside the library, so leak detection is off for that target only.
+# has one); that is inside the library, so leak detection (per input and at exit) is off for that
+# target only.
 declare -A extra=([http]="-dict=$here/http.dict" [mesh]="-detect_leaks=0")
+declare -A environment=([mesh]="ASAN_OPTIONS=detect_leaks=0")
 status=0
 printf '%-16s %8s %12s %10s %8s  %s\n' target seconds executions exec/s corpus findings
 for t in "${targets[@]}"; do
@@ -44,7 +46,7 @@ for t in "${targets[@]}"; do
   mkdir -p "$work" "$findings"
   log=$build/fuzz-$t.log
   set +e
-  (cd "$build" && "$build/tests/fuzz/${t}_fuzz" -max_total_time="$seconds" -timeout=10 \
+  (cd "$build" && env ${environment[$t]:-} "$build/tests/fuzz/${t}_fuzz" -max_total_time="$seconds" -timeout=10 \
       -rss_limit_mb=2048 -print_final_stats=1 -artifact_prefix="$findings/" ${extra[$t]:-} \
       "$work" "$here/corpus/$t") >"$log" 2>&1
   rc=$?
