@@ -167,6 +167,22 @@ namespace {
 
 CameraModel read_camera_storage(const cv::FileStorage& fs, const std::string& path);
 
+/// Runs `f`, turning what OpenCV's parsers throw (cv::Exception, and on some malformed files a
+/// standard exception such as std::length_error, found by fuzzing) into a ConfigError naming the
+/// file; ConfigErrors pass unchanged.
+template <class Fn>
+void opencv_guarded(const std::string& path, const char* what, Fn&& f) {
+  try {
+    f();
+  } catch (const ConfigError&) {
+    throw;
+  } catch (const cv::Exception& e) {
+    file_error(path, "", std::string(what) + " (" + e.err + ")");
+  } catch (const std::exception& e) {
+    file_error(path, "", std::string(what) + " (" + e.what() + ")");
+  }
+}
+
 }  // namespace
 
 CameraModel read_camera_file(const std::string& path) {
@@ -191,30 +207,17 @@ CameraModel read_camera_file(const std::string& path) {
   }
   if (text.find_first_not_of(" \t\r\n") == std::string::npos) file_error(path, "", "empty file");
   cv::FileStorage fs;
-  try {
+  opencv_guarded(path, "not an OpenCV FileStorage file", [&] {
     if (!fs.open(text, cv::FileStorage::READ | cv::FileStorage::MEMORY)) {
       throw ConfigError(path + ": cannot read the calibration file", ErrorKind::Io);
     }
-  } catch (const cv::Exception& e) {
-    file_error(path, "", std::string("not an OpenCV FileStorage file (") + e.err + ")");
-  } catch (const ConfigError&) {
-    throw;
-  } catch (const std::exception& e) {
-    // OpenCV's parser lets a standard exception out on some malformed files (std::length_error
-    // for a broken map with duplicate keys, found by fuzzing).
-    file_error(path, "", std::string("not an OpenCV FileStorage file (") + e.what() + ")");
-  }
+  });
   // OpenCV asserts (throws cv::Exception) where a node has another shape than the reader asks
   // for, e.g. a top level that is not a map: each becomes a ConfigError naming the file.
-  try {
-    return read_camera_storage(fs, path);
-  } catch (const cv::Exception& e) {
-    file_error(path, "", std::string("not a camera file OpenCV can read (") + e.err + ")");
-  } catch (const ConfigError&) {
-    throw;
-  } catch (const std::exception& e) {
-    file_error(path, "", std::string("not a camera file OpenCV can read (") + e.what() + ")");
-  }
+  CameraModel m;
+  opencv_guarded(path, "not a camera file OpenCV can read",
+                 [&] { m = read_camera_storage(fs, path); });
+  return m;
 }
 
 namespace {
