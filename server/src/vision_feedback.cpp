@@ -36,10 +36,16 @@ class SyntheticJointCamera final : public control::JointCamera {
       shot.reason = m.reason[0] != '\0' ? m.reason : "no measurement";
       return shot;
     }
-    velocity_->update(m.t, m.q);
+    // The tracker's angles are modulo a turn (beta in (-pi, pi]); across +-pi (after a fall) the
+    // velocity estimator must see the continuous angle, not a 2 pi jump.
+    const Vec2 ref = predicted != nullptr ? *predicted : have_prev_ ? q_prev_ : m.q;
+    const Vec2 q = control::unwrap_near(m.q, ref);
+    q_prev_ = q;
+    have_prev_ = true;
+    velocity_->update(m.t, q);
     const vision::JointRates rates = velocity_->at(m.t);
     shot.ok = true;
-    shot.q = m.q;
+    shot.q = q;
     shot.qd = rates.valid ? rates.qd : Vec2::Zero();
     return shot;
   }
@@ -47,6 +53,7 @@ class SyntheticJointCamera final : public control::JointCamera {
   void reset() override {
     tracker_.reset();
     velocity_->reset();
+    have_prev_ = false;
   }
 
   bool frame_times(double& acquisition, double& processing) const override {
@@ -73,6 +80,8 @@ class SyntheticJointCamera final : public control::JointCamera {
   vision::MarkerTracker tracker_;
   std::unique_ptr<vision::VelocityEstimator> velocity_;
   vision::Frame frame_;
+  Vec2 q_prev_ = Vec2::Zero();  // the last measurement, unwrapped
+  bool have_prev_ = false;
 };
 
 control::LostFramePolicy lost_policy(vision::LostMarkerPolicy p) {
@@ -90,7 +99,8 @@ control::LostFramePolicy lost_policy(vision::LostMarkerPolicy p) {
 }  // namespace
 
 VisionFeedback make_vision_feedback(const Scene& scene, control::SimulatedRobot& robot,
-                                    control::FeedbackMode mode, double max_period) {
+                                    control::FeedbackMode mode, double max_period,
+                                    bool camera_thread) {
   const vision::CameraSetup setup = camera_setup_of(scene);
   if (setup.source != "synthetic") {
     throw Error(ErrorKind::InvalidRequest, "feedback",
@@ -105,6 +115,10 @@ VisionFeedback make_vision_feedback(const Scene& scene, control::SimulatedRobot&
   cfg.on_lost = lost_policy(setup.on_lost);
   cfg.max_blind = setup.max_blind;
   cfg.max_period = max_period;
+  cfg.camera_thread = camera_thread;
+  cfg.loop_period = max_period;  // armop serve builds a run's camera for the run's period
+  // Below the serve loop's SCHED_FIFO 40, above the HTTP, writer and planner threads.
+  if (camera_thread) cfg.camera_thread_priority = 30;
   VisionFeedback v;
   v.camera = std::make_unique<SyntheticJointCamera>(setup, scene.robot);
   v.backend = std::make_unique<control::CameraFeedback>(robot, *v.camera, cfg);
@@ -116,6 +130,10 @@ VisionFeedback make_vision_feedback(const Scene& scene, control::SimulatedRobot&
   if (cfg.on_lost == control::LostFramePolicy::Hold) {
     const std::size_t n = std::strlen(buf);
     std::snprintf(buf + n, sizeof buf - n, " (max_blind %.0f ms)", cfg.max_blind * 1e3);
+  }
+  if (camera_thread) {
+    const std::size_t n = std::strlen(buf);
+    std::snprintf(buf + n, sizeof buf - n, ", on its own thread");
   }
   v.description = buf;
   return v;

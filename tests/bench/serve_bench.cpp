@@ -289,6 +289,7 @@ struct RunFigures {
   std::string outcome;
   std::size_t rows = 0;
   std::vector<double> lateness_us, step_us;
+  std::vector<double> io_us;  // read_state + apply_currents per sample (a camera frame's cost shows here)
   long long missed = 0, dropped = 0, ticks = 0;
   // Stream
   std::size_t clients = 0;
@@ -313,6 +314,7 @@ struct Options {
   int page_loads = 10;
   bool poll_fresh = false;  // status poller: keep-alive (a browser) or a connection per request
   double duration = 10.0;
+  std::string feedback = "encoder";  // the runs' "feedback" (vision/fused: the synthetic camera)
   fs::path work;
   bool work_is_ours = false;  // only a directory the benchmark made is removed at the end
   bool keep = false;
@@ -384,6 +386,7 @@ RunFigures measure_run(const Options& o, const fs::path& scene, int rate, bool l
   f.load = loaded ? std::to_string(o.clients) + " streams + poller" +
                         (o.poll_fresh ? " (fresh conn.)" : "")
                   : "1 stream";
+  if (o.feedback != "encoder") f.load += ", feedback " + o.feedback;
   const fs::path data = o.work / ("data-" + std::to_string(rate) + "hz-" +
                                   (loaded ? "loaded" : "alone") + "-" + std::to_string(rep));
   ServeProcess server(o.exe, data, {"--scene", scene.string()}, kStartupBound);
@@ -446,7 +449,8 @@ RunFigures measure_run(const Options& o, const fs::path& scene, int rate, bool l
   const std::int64_t post_ns = wall_ns();
   const auto post_t = Steady::now();
   const std::string run_id =
-      post_json(c, api, "/api/runs", json{{"plan_id", plan_id}}, 201).at("id");
+      post_json(c, api, "/api/runs", json{{"plan_id", plan_id}, {"feedback", o.feedback}}, 201)
+          .at("id");
   f.post_answer_ms = since_ms(post_t);
 
   // Poll the run at 5 Hz: a light load next to the measured one, and the documented way.
@@ -488,13 +492,15 @@ RunFigures measure_run(const Options& o, const fs::path& scene, int rate, bool l
   auto log = c.Get(log_path.c_str(), api.auth());
   if (!log || log->status != 200) throw BenchError(describe("GET " + log_path, log));
   const CsvColumns csv = parse_csv(log->body);
-  for (const char* col : {"lateness_us", "solve_time_us"}) {
+  for (const char* col : {"lateness_us", "solve_time_us", "io_us"}) {
     if (!csv.index.count(col)) throw BenchError("GET " + log_path + ": no column " + col);
   }
-  const std::size_t il = csv.index.at("lateness_us"), is = csv.index.at("solve_time_us");
+  const std::size_t il = csv.index.at("lateness_us"), is = csv.index.at("solve_time_us"),
+                    iio = csv.index.at("io_us");
   for (const auto& r : csv.rows) {
     f.lateness_us.push_back(std::stod(r.at(il)));
     f.step_us.push_back(std::stod(r.at(is)));
+    f.io_us.push_back(std::stod(r.at(iio)));
   }
   f.rows = csv.rows.size();
 
@@ -668,15 +674,19 @@ void print_tables(const std::vector<RunFigures>& runs, const PageLoad* page, con
       "\n### 1. Control loop during a run (from the run's log.csv and GET /api/status)\n\n");
   std::printf(
       "| rate | load | rep | outcome | samples | lateness p50 / p99 / max [us] | "
-      "step time p50 / p99 / max [us] | missed deadlines / dropped samples (loop ticks) | "
-      "status polls/s (p50 / p99 ms) |\n|---|---|---|---|---|---|---|---|---|\n");
+      "step time p50 / p99 / max [us] | read + apply (io) p50 / p99 / max [us] | "
+      "missed deadlines / dropped samples (loop ticks) | "
+      "status polls/s (p50 / p99 ms) |\n|---|---|---|---|---|---|---|---|---|---|\n");
   for (const RunFigures& f : runs) {
     std::printf(
-        "| %d Hz | %s | %d | %s | %zu | %s / %s / %s | %s / %s / %s | %lld / %lld (%lld) | %s |\n",
+        "| %d Hz | %s | %d | %s | %zu | %s / %s / %s | %s / %s / %s | %s / %s / %s | %lld / %lld "
+        "(%lld) | %s |\n",
         f.rate_hz, f.load.c_str(), f.rep, f.outcome.c_str(), f.rows,
         fmt(pct(f.lateness_us, .5)).c_str(), fmt(pct(f.lateness_us, .99)).c_str(),
         fmt(pct(f.lateness_us, 1)).c_str(), fmt(pct(f.step_us, .5)).c_str(),
-        fmt(pct(f.step_us, .99)).c_str(), fmt(pct(f.step_us, 1)).c_str(), f.missed, f.dropped,
+        fmt(pct(f.step_us, .99)).c_str(), fmt(pct(f.step_us, 1)).c_str(),
+        fmt(pct(f.io_us, .5)).c_str(), fmt(pct(f.io_us, .99)).c_str(),
+        fmt(pct(f.io_us, 1)).c_str(), f.missed, f.dropped,
         f.ticks,
         std::isnan(f.polls_per_s) ? "-"
                                   : (fmt(f.polls_per_s, 0) + " (" + fmt(f.poll_p50_ms, 2) + " / " +
@@ -756,7 +766,7 @@ void usage(const char* argv0) {
       "usage: %s [ARMOP_EXE] [--armop PATH] [--scene S] [--rates 50,500] [--clients 20]\n"
       "          [--repeat 2] [--page-loads 10] [--duration 10] [--poll-connection "
       "keep-alive|fresh]\n"
-      "          [--work DIR] [--keep] [--no-runs] [--no-page]\n"
+      "          [--feedback encoder|vision|fused] [--work DIR] [--keep] [--no-runs] [--no-page]\n"
       "Starts `armop serve --port 0` afresh per measurement and prints Markdown tables.\n"
       "  ARMOP_EXE / --armop  the armop executable (default: the one built with this benchmark)\n"
       "  --scene      scene YAML (default: the repository's powercube-2dof scene); a rate whose\n"
@@ -766,6 +776,7 @@ void usage(const char* argv0) {
       "  --repeat     measurements per rate and load\n"
       "  --page-loads sequential fetches of the page for the timing median\n"
       "  --duration   planned trajectory duration [s]\n"
+      "  --feedback   the runs' feedback (vision, fused: through the synthetic camera)\n"
       "  --poll-connection  the status poller's connection: one kept alive (a browser), or a\n"
       "               fresh one per request (more requests/s when answers are delayed)\n"
       "  --work       directory for data dirs and scenes (default: a new one under /tmp)\n"
@@ -803,6 +814,11 @@ Options parse_args(int argc, char** argv) {
       o.page_loads = std::stoi(value());
     } else if (a == "--duration") {
       o.duration = std::stod(value());
+    } else if (a == "--feedback") {
+      o.feedback = value();
+      if (o.feedback != "encoder" && o.feedback != "vision" && o.feedback != "fused") {
+        throw BenchError("--feedback encoder|vision|fused");
+      }
     } else if (a == "--work") {
       o.work = value();
     } else if (a == "--poll-connection") {

@@ -5,9 +5,12 @@
 
 #include <gtest/gtest.h>
 
+#include <atomic>
+#include <chrono>
 #include <cmath>
 #include <cstring>
 #include <random>
+#include <thread>
 #include <vector>
 
 #include "armop/control/mpc.hpp"
@@ -21,14 +24,23 @@ constexpr double kDeg = M_PI / 180.0;
 
 // Sees the middle of the blur (the mean of the link angles at exposure start and end) plus seeded
 // Gaussian noise; velocity by eq. 34 differences; loses every frame after the first `lose_from`
-// shots (up to shot `lose_to`, when given).
+// shots (up to shot `lose_to`, when given). Records the thread of every shot; `stall_after`:
+// shots after that many block until `release` (a camera thread that hangs).
 class FakeCamera final : public JointCamera {
  public:
   explicit FakeCamera(double noise = 0.0, int lose_from = -1, int lose_to = -1)
       : noise_(noise), lose_from_(lose_from), lose_to_(lose_to) {}
+  /// Hands each angle a whole number of turns away (+1, -1, +2, ... turns by frame, beta only):
+  /// the same pose, as a camera that measures modulo a turn would after the arm fell past +-pi.
+  bool alias_turns = false;
   CameraShot shoot(const Vec2& q_start, const Vec2& q_end, double t_mid, double exposure,
                    const Vec2* predicted) override {
+    if (stall_after >= 0 && shots >= stall_after) {
+      while (!release.load()) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    }
+    threads.push_back(std::this_thread::get_id());
     ++shots;
+    done.store(shots);
     exposures.push_back(exposure);
     stamps.push_back(t_mid);
     if (predicted != nullptr) ++predicted_shots;
@@ -43,12 +55,20 @@ class FakeCamera final : public JointCamera {
     q_prev_ = s.q;
     t_prev_ = t_mid;
     have_ = true;
+    if (alias_turns) {
+      const int k = (shots % 2 == 0 ? 1 : -1) * (1 + shots % 3);
+      s.q[1] += k * 2.0 * M_PI;
+    }
     return s;
   }
   void reset() override { have_ = false; }
 
   int shots = 0, predicted_shots = 0;
   std::vector<double> exposures, stamps;
+  std::vector<std::thread::id> threads;
+  std::atomic<int> done{0};  // shots finished (read by the pacing clock)
+  int stall_after = -1;
+  std::atomic<bool> release{false};
 
  private:
   double noise_;
@@ -185,6 +205,58 @@ TEST(OffsetEstimator, AnOutlierIsGatedOut) {
   EXPECT_EQ(f.offset(), before);
 }
 
+// Independent check: the result is the same angle (equal cosine and sine), a whole number of
+// turns from q, within half a turn of ref; and q itself, to the bit, when it already is.
+TEST(UnwrapNear, MovesByWholeTurnsToTheBranchNearestTheReference) {
+  std::mt19937_64 rng(3);
+  std::uniform_real_distribution<double> angle(-20.0, 20.0);
+  for (int i = 0; i < 2000; ++i) {
+    const Vec2 q(angle(rng), angle(rng)), ref(angle(rng), angle(rng));
+    const Vec2 u = unwrap_near(q, ref);
+    for (int j = 0; j < 2; ++j) {
+      EXPECT_NEAR(std::cos(u[j]), std::cos(q[j]), 1e-12);
+      EXPECT_NEAR(std::sin(u[j]), std::sin(q[j]), 1e-12);
+      const double turns = (u[j] - q[j]) / (2.0 * M_PI);
+      EXPECT_NEAR(turns, std::round(turns), 1e-12);
+      EXPECT_LE(std::abs(u[j] - ref[j]), M_PI + 1e-12);
+    }
+  }
+  // Beta just past +pi after a fall, the camera reading -pi + 0.1: back to pi + 0.1.
+  const Vec2 fell = unwrap_near(Vec2(0.3, -M_PI + 0.1), Vec2(0.3, M_PI + 0.05));
+  EXPECT_NEAR(fell[1], M_PI + 0.1, 1e-12);
+  const Vec2 q(0.123456789, -1.987654321);
+  const Vec2 same = unwrap_near(q, q + Vec2(3.0, -3.0));
+  EXPECT_EQ(same[0], q[0]);
+  EXPECT_EQ(same[1], q[1]);
+}
+
+// A camera angle a turn (or two) away is the same pose: eq. 35 against the encoders, the camera's
+// error against the truth and the run itself are what they are without the aliasing (before the
+// fix eq. 35 read 2 pi and more, and the controller saw beta jump by turns).
+TEST(CameraFeedback, AnglesAWholeTurnAwayAreUnwrappedWhereCompared) {
+  for (const FeedbackMode mode : {FeedbackMode::Vision, FeedbackMode::Fused}) {
+    SCOPED_TRACE(to_string(mode));
+    CameraFeedbackConfig cfg;
+    cfg.mode = mode;
+    FakeCamera plain, aliased;
+    aliased.alias_turns = true;
+    const RunOutcome a = run_scenario2(with_offsets(0.2), cfg, plain);
+    const RunOutcome b = run_scenario2(with_offsets(0.2), cfg, aliased);
+    ASSERT_EQ(a.status, LoopStatus::Completed) << a.reason;
+    ASSERT_EQ(b.status, LoopStatus::Completed) << b.reason;
+    EXPECT_EQ(b.stats.frames, a.stats.frames);
+    EXPECT_LT(b.stats.max_abs_deviation.maxCoeff(), 0.5 * kDeg);  // was >= 2 pi
+    // Subtracting the turns again rounds (1e-16 rad), which the fused loop's stiction amplifies
+    // to a few microradians over the run; a missed turn would be 6.28 rad.
+    for (int j = 0; j < 2; ++j) {
+      EXPECT_NEAR(b.stats.max_abs_deviation[j], a.stats.max_abs_deviation[j], 1e-4);
+      EXPECT_NEAR(b.stats.max_abs_camera_error[j], a.stats.max_abs_camera_error[j], 1e-6);
+      EXPECT_NEAR(b.stats.offset[j], a.stats.offset[j], 1e-4);
+    }
+    EXPECT_NEAR(b.max_true_error, a.max_true_error, 1e-4);
+  }
+}
+
 TEST(CameraFeedback, FramesAreStampedAtTheirExposureAndSeeItsBlur) {
   FakeCamera cam;
   CameraFeedbackConfig cfg;
@@ -197,6 +269,9 @@ TEST(CameraFeedback, FramesAreStampedAtTheirExposureAndSeeItsBlur) {
     EXPECT_NEAR(frames, std::round(frames), 1e-6);
   }
   EXPECT_EQ(cam.exposures.front(), cfg.timing.exposure);
+  // Without the camera thread every frame is rendered on the loop's thread (here the test's).
+  EXPECT_EQ(r.stats.loop_thread_frames, 501u);
+  for (const std::thread::id& id : cam.threads) EXPECT_EQ(id, std::this_thread::get_id());
   // Read between latency (after the middle of the exposure) and one frame period later.
   const double min_age = cfg.timing.latency;
   EXPECT_GE(r.stats.max_frame_age, min_age - 1e-9);
@@ -276,6 +351,108 @@ TEST(CameraFeedback, HoldLongerThanMaxBlindEndsInASafeStopNamingIt) {
   EXPECT_GT(ok.stats.max_blind, 0.16);
   EXPECT_LT(ok.stats.max_blind, 0.25);
   EXPECT_LT(ok.max_true_error, 0.005);
+}
+
+// The loop of armop serve on simulated time, paced so that the camera thread gets to each tick's
+// frame: after integrating the plant it waits (bounded, only against a hung thread) until the
+// camera has finished one more shot, up to `paced_shots` shots; then it runs freely.
+class PacedClock final : public LoopClock {
+ public:
+  PacedClock(CameraFeedback& plant, FakeCamera& cam, double period, int paced_shots)
+      : LoopClock(period), plant_(plant), cam_(cam), paced_shots_(paced_shots) {}
+  void start() override {}
+  double wait_for_tick(std::uint64_t k) override {
+    if (k > 0) plant_.advance(period());
+    const int target = std::min(static_cast<int>(k) + 1, paced_shots_);
+    const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(20);
+    while (cam_.done.load() < target && std::chrono::steady_clock::now() < give_up) {
+      std::this_thread::sleep_for(std::chrono::microseconds(200));
+    }
+    return 0.0;
+  }
+  double now() const override {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch())
+        .count();
+  }
+
+ private:
+  CameraFeedback& plant_;
+  FakeCamera& cam_;
+  int paced_shots_;
+};
+
+RunOutcome run_scenario2_camera_thread(CameraFeedbackConfig cfg, FakeCamera& cam, int paced_shots,
+                                       double dt = 0.02) {
+  cfg.camera_thread = true;
+  cfg.loop_period = dt;
+  const RobotParams p;
+  const Trajectory traj = test::scenario2_trajectory(p, dt);
+  SimulatedRobot robot(p, PlantConfig{});
+  robot.reset(traj.state(0), traj.samples.front().t);
+  RunOutcome out;
+  {
+    CameraFeedback feedback(robot, cam, cfg);
+    feedback.restart();  // with a camera thread the run starts here, on the plant's thread
+    MpcConfig mc;
+    mc.dt = dt;
+    mc.estimator = camera_estimator(mc.estimator);
+    MpcController mpc(p, traj, mc);
+    RunProgram program;
+    program.segments.push_back(RunSegment::lending(RunPhase::Trajectory, traj, mpc));
+    TruthSink sink(p, robot);
+    PacedClock clock(feedback, cam, dt, paced_shots);
+    LoopRunner runner(p, feedback, &feedback, clock, sink);
+    const LoopStatus status = runner.run(program);
+    out = {status, runner.stop_reason(), sink.max_true_error, feedback.stats()};
+    cam.release.store(true);  // a stalled camera thread may end now (the destructor joins it)
+  }
+  return out;
+}
+
+// armop serve's loop (issue 12): with the camera thread no frame is rendered on the loop's
+// thread; the measurements come back stamped with their exposure on the camera's frame grid,
+// readable only after the camera's latency, and the MPC tracks through them.
+TEST(CameraFeedback, CameraThreadRendersOffTheLoopThreadAndTheLoopTracksThroughIt) {
+  FakeCamera cam;
+  CameraFeedbackConfig cfg;
+  const RunOutcome r = run_scenario2_camera_thread(cfg, cam, 1 << 30);
+  ASSERT_EQ(r.status, LoopStatus::Completed) << r.reason;
+  ASSERT_GT(cam.shots, 0);
+  for (const std::thread::id& id : cam.threads) EXPECT_NE(id, std::this_thread::get_id());
+  EXPECT_EQ(r.stats.loop_thread_frames, 0u);
+  EXPECT_GE(r.stats.frames, 400u);  // a frame per tick but where a result came a tick late
+  EXPECT_EQ(r.stats.lost, 0u);
+  for (std::size_t i = 1; i < cam.stamps.size(); ++i) {
+    const double frames = (cam.stamps[i] - cam.stamps[0]) / cfg.timing.frame_period;
+    EXPECT_NEAR(frames, std::round(frames), 1e-6);
+    EXPECT_GT(cam.stamps[i], cam.stamps[i - 1]);  // the newest frame each time, never again
+  }
+  // The truth published ahead for the camera (a copy of the plant integrated one period ahead)
+  // is the plant's: every frame within 0.02 deg of the true angles at its exposure, as the loop
+  // itself recorded them (1.3e-6 rad measured).
+  EXPECT_LT(r.stats.max_abs_camera_error.maxCoeff(), 0.02 * kDeg);
+  EXPECT_EQ(cam.predicted_shots, cam.shots - 1);
+  // As old as on the loop's thread (latency to latency + one frame period: 10.8 ms measured),
+  // one tick more where a measurement came back just after the loop read.
+  EXPECT_GE(r.stats.max_frame_age, cfg.timing.latency - 1e-9);
+  EXPECT_LE(r.stats.max_frame_age, cfg.timing.latency + cfg.timing.frame_period + 0.02 + 1e-9);
+  EXPECT_LT(r.max_true_error, 0.005);  // 1.16 mm measured
+}
+
+// A camera thread that hangs does not hang the loop: it goes on (held frames, growing age) and
+// after max_blind without a measurement the on_lost policy ends the run in a safe stop. If
+// read_state() waited for the camera, this test would not end.
+TEST(CameraFeedback, AHungCameraThreadDoesNotStopTheLoopAndEndsInASafeStopAfterMaxBlind) {
+  FakeCamera cam;
+  cam.stall_after = 50;
+  CameraFeedbackConfig cfg;
+  cfg.on_lost = LostFramePolicy::Hold;
+  const RunOutcome r = run_scenario2_camera_thread(cfg, cam, 50);
+  EXPECT_EQ(r.status, LoopStatus::Faulted);
+  EXPECT_NE(r.reason.find("longer than max_blind 250 ms"), std::string::npos) << r.reason;
+  EXPECT_NE(r.reason.find("no new frame from the camera thread"), std::string::npos) << r.reason;
+  EXPECT_EQ(r.stats.loop_thread_frames, 0u);
+  EXPECT_LE(r.stats.frames, 51u);
 }
 
 TEST(CameraFeedback, RefusesEncoderModeAndImplausibleTiming) {

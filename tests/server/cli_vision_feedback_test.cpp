@@ -93,16 +93,18 @@ TEST(CliVisionFeedback, VisionAtTwoHundredMillisecondsBeatsThePapersNinetyMillim
   EXPECT_LE(fused.true_max_mm, 30.0);
 }
 
-TEST(CliVisionFeedback, FusedRemovesTheJointOffsetErrorThatEncodersLeave) {
+TEST(CliVisionFeedback, FusedRemovesTheJointOffsetErrorThatEncodersLeaveWithinOneMillimetre) {
   const fs::path dir = test::scratch_dir("fused_offsets");
   const std::string traj = plan_scenario2(dir);
   const std::string scene = scene_with_offsets(dir, "scene.yaml", 0.2);
   const Figures enc = simulate(dir, scene, traj, "encoder");
   const Figures fused = simulate(dir, scene, traj, "fused");
-  EXPECT_GE(enc.true_max_mm, 4.0);  // 0.2 deg on both joints: 5.8 mm at the tool
-  // The 1 mm is not reached: fused removes the offsets' error entirely (1.71 mm, as
-  // without offsets: 1.72), what is left is the default controller's own tracking error.
-  EXPECT_LE(fused.true_max_mm, 2.0);
+  EXPECT_GE(enc.true_max_mm, 4.0);  // 0.2 deg on both joints: 4.9 mm at the tool
+  // The target, judged on the ground truth (the plant's link angles with the offsets):
+  // fused 0.83 mm, as encoders without offsets (0.83 mm, checked here too).
+  EXPECT_LE(fused.true_max_mm, 1.0);
+  const Figures plain = simulate(dir, kSceneDir + "/scene.yaml", traj, "encoder");
+  EXPECT_LE(plain.true_max_mm, 1.0);
 }
 
 // All three markers covered (a dark rectangle over the whole image) for `seconds` from t = 3 s.

@@ -25,17 +25,46 @@
 // The camera itself (rendering, marker detection, angles, velocity) is behind JointCamera: vision/
 // implements it (server/src/vision_feedback.cpp), tests use a fake. Nothing here allocates or
 // blocks after construction.
+//
+// Where the frame is rendered (CameraFeedbackConfig::camera_thread):
+// - false (armop simulate, deterministic on simulated time): read_state() renders and measures
+//   the newest readable frame itself, on the loop's thread.
+// - true (armop serve, wall-clock time): a camera thread of the decorator's own renders and
+//   measures. The loop publishes the plant's TRUE state at every exposure instant (and, fused,
+//   its encoder reading plus the offset estimate, for the tracker's prediction) through a
+//   wait-free ring and wakes the thread; the thread renders the newest frame that is readable
+//   (`latency` after the middle of its exposure) by the end of that history and hands the
+//   measurement back through a second ring; read_state() takes the newest finished measurement
+//   that is readable now, stamped with its exposure time and its age. The loop never waits for
+//   the camera: without a new measurement it goes on with the last one (its age growing, the
+//   MPC predicting over it), before the first one with the encoders, and after max_blind
+//   without one the scene's on_lost policy applies as to a lost frame.
+//   The simulated plant lives on the loop's thread and moves only when the loop integrates it,
+//   so its truth for the exposures before the next tick would exist only at that tick and every
+//   frame would reach the controller a loop period late (scenario 2 over HTTP: 21-29 ms old,
+//   35-85 mm true error from an oscillation after the start, against 2.4 mm with 5-11 ms). The
+//   plant's motion up to the next tick is fixed once the input is applied (zero-order hold), so
+//   apply_currents() integrates a copy of the plant one loop period ahead (`loop_period`) and
+//   publishes that truth: the camera renders the next tick's frame while the loop waits, and the
+//   loop takes it when it is readable (5-11 ms old, as on the loop's thread). The copy is the
+//   plant's own integration (the same steps, the same values); what it cannot know is a halt
+//   within that period (safe stop, watchdog), which the camera then sees at most one period late.
 #include <array>
+#include <atomic>
 #include <cstdint>
 #include <limits>
+#include <memory>
 #include <optional>
+#include <stop_token>
 #include <string_view>
+#include <thread>
 #include <vector>
 
 #include "armop/control/estimator.hpp"
 #include "armop/control/loop.hpp"
 #include "armop/control/robot.hpp"
 #include "armop/control/simulated_robot.hpp"
+#include "armop/control/spsc_ring.hpp"
 
 namespace armop::control {
 
@@ -44,6 +73,12 @@ enum class FeedbackMode { Encoder, Vision, Fused };
 const char* to_string(FeedbackMode m);
 /// "encoder" | "vision" | "fused"; nullopt for anything else.
 std::optional<FeedbackMode> parse_feedback_mode(std::string_view text);
+
+/// A camera measures angles modulo one turn (beta in (-pi, pi]: an image has no turn count); the
+/// plant's angles are continuous, and after a fall beta goes past +-pi. `q` moved by whole turns
+/// per joint to the branch nearest `ref` (|result - ref| <= pi): how a camera angle is compared
+/// with the encoders or handed on after the previous measurement.
+Vec2 unwrap_near(const Vec2& q, const Vec2& ref);
 
 /// What vision feedback does with a frame that gives no measurement (marker lost, ambiguous).
 /// Fused feedback always goes on with the encoders and keeps its offset estimate.
@@ -171,6 +206,16 @@ struct CameraFeedbackConfig {
   FusionConfig fusion;
   /// The longest loop period the decorator serves [s]: sizes the history rings.
   double max_period = 0.2;
+  /// Render and measure on a camera thread of the decorator's own instead of in read_state()
+  /// (see the top of this file). False keeps a simulation deterministic.
+  bool camera_thread = false;
+  /// camera_thread: the loop's period [s] (0 < loop_period <= max_period), how far ahead of each
+  /// input the plant's truth is published for the camera.
+  double loop_period = 0.0;
+  /// camera_thread: SCHED_FIFO priority of the camera thread (below the loop's), so that other
+  /// work of the process does not delay the frames; 0 or refused (no privilege): normal
+  /// scheduling. One frame per tick at most, so it takes a bounded share of a core.
+  int camera_thread_priority = 0;
   void validate() const;
 };
 
@@ -180,7 +225,14 @@ struct CameraFeedbackStats {
   std::uint64_t lost = 0;         ///< frames without a measurement
   std::uint64_t held = 0;         ///< samples that re-used the last measurement (Hold)
   std::uint64_t encoder_samples = 0;  ///< vision samples that fell back to the encoders
-  const char* last_lost_reason = "";
+  /// Frames the camera rendered and measured on the thread that reads the state (the loop's),
+  /// counted where shoot() is called by comparing thread ids: every frame without the camera
+  /// thread, 0 with it.
+  std::uint64_t loop_thread_frames = 0;
+  /// Camera thread: messages (truth, hints) the loop could not hand over (a full ring).
+  std::uint64_t truth_overflow = 0;
+  /// The last lost frame's reason, copied (the stats outlive the decorator that filled them).
+  char last_lost_reason[96] = {};
   /// Eq. 35: max |q_camera - q_encoder(t_exp)| per joint over the measured frames [rad] (the
   /// encoder interpolated at the exposure time from the loop's readings).
   Vec2 max_abs_deviation = Vec2::Zero();
@@ -197,7 +249,14 @@ struct CameraFeedbackStats {
 class CameraFeedback final : public RobotBackend, public GroundTruth {
  public:
   /// References must outlive the decorator. Throws std::invalid_argument for a bad config.
+  /// Without a camera thread the run starts at once (restart()). With one (cfg.camera_thread),
+  /// construction reads nothing of the plant's state, which may be advancing on another thread
+  /// meanwhile: call restart() on the plant's thread before the first tick (FeedbackSwitch::use).
   CameraFeedback(SimulatedRobot& robot, JointCamera& camera, const CameraFeedbackConfig& cfg);
+  /// Stops and joins the camera thread (waits for a frame being rendered).
+  ~CameraFeedback() override;
+  CameraFeedback(const CameraFeedback&) = delete;
+  CameraFeedback& operator=(const CameraFeedback&) = delete;
 
   /// Starts a run on the plant as it is now (after SimulatedRobot::reset / place_at_start): the
   /// camera's frame clock starts at the plant's time, the arm is taken to have rested there
@@ -224,8 +283,38 @@ class CameraFeedback final : public RobotBackend, public GroundTruth {
     return t0_ + static_cast<double>(n) * cfg_.timing.frame_period;
   }
   void record_truth();
-  // Measures frame n; true when it gave angles (then last_ holds them).
+  // Measures frame n on this thread; true when it gave angles (then last_ holds them).
   bool measure_frame(std::int64_t n);
+  // camera_.shoot(), counting the frames shot on the thread that reads the state.
+  CameraShot shoot_counted(const Vec2& q_start, const Vec2& q_end, double t_mid,
+                           const Vec2* predicted);
+  // What a measured frame exposed at t_mid tells: statistics, the offset, last_. `q_enc`: the
+  // encoders interpolated at t_mid. True when it gave angles.
+  bool take_shot(double t_mid, const CameraShot& shot, const Vec2& q_enc);
+  // Camera thread: takes the newest readable measurements; true when there was one (then
+  // `lost` says whether the newest gave no angles).
+  bool take_camera_thread_shots(double t_now, bool& lost);
+  void notify_camera();
+  // camera_thread: the plant's truth up to one loop period ahead, from a copy of the plant.
+  void publish_ahead();
+  void publish_truth(const JointState& s);
+
+  // The camera thread's side (camera_thread): messages from the loop, measurements back.
+  struct ToCamera {
+    enum class Kind : std::uint8_t { Restart, Truth, Hint } kind = Kind::Truth;
+    JointState s;                 // Truth: the true state; Hint: encoders + offset
+    std::uint64_t epoch = 0;      // Restart: the new run's
+    double t0 = 0.0;              // Restart: the frame clock's origin
+  };
+  struct FromCamera {
+    std::uint64_t epoch = 0;
+    double t_mid = 0.0;
+    CameraShot shot;
+    char reason[96] = {};  // shot.reason copied (the camera's text changes with its next frame)
+  };
+  void camera_main(std::stop_token stop);
+  bool camera_shoot_newest();  // camera thread: true when it rendered a frame
+  void push_to_camera(const ToCamera& m);
 
   SimulatedRobot& robot_;
   JointCamera& camera_;
@@ -244,6 +333,26 @@ class CameraFeedback final : public RobotBackend, public GroundTruth {
   bool have_good_ = false;
   JointState last_;  // last good camera measurement, stamped at its exposure
   char fault_[96] = {};
+  char lost_reason_[96] = {};  // the last lost frame's reason (camera thread: copied here)
+  std::atomic<std::thread::id> reader_thread_{};  // the thread that last read the state
+  std::atomic<std::uint64_t> reader_thread_frames_{0};
+
+  // camera_thread only. Rings and the wake-up word: loop -> camera, camera -> loop.
+  std::uint64_t epoch_ = 0;  // loop side: the run's (results of an older one are dropped)
+  std::unique_ptr<SpscRing<ToCamera>> to_camera_;
+  std::unique_ptr<SpscRing<FromCamera>> from_camera_;
+  std::atomic<std::uint32_t> wake_{0};
+  bool pending_notify_ = false;  // loop side: something was pushed since the last wake-up
+  SimulatedRobot shadow_;        // loop side: the plant copied and integrated ahead
+  double published_until_ = 0.0;  // loop side: the newest truth the camera has [s]
+  // The camera thread's own state (only it touches these after construction).
+  StateHistory cam_truth_, cam_hints_;
+  std::uint64_t cam_epoch_ = 0;
+  double cam_t0_ = 0.0;
+  bool cam_restarted_ = false, cam_have_frame_ = false, cam_have_good_ = false;
+  std::int64_t cam_last_frame_ = 0;
+  JointState cam_last_;
+  std::jthread camera_thread_;  // last: started when everything above exists
 };
 
 }  // namespace armop::control

@@ -45,6 +45,11 @@ class SimulatedRobot final : public RobotBackend, public GroundTruth {
   /// `model` is the controller's model; the plant's truth is plant_truth(model, cfg). Allocates
   /// nothing after construction.
   SimulatedRobot(const RobotParams& model, const PlantConfig& cfg);
+  /// A plant with `other`'s parameters, at rest at the origin at t = 0. It reads only what
+  /// construction fixed, so `other` may be advancing on another thread meanwhile.
+  static SimulatedRobot with_parameters_of(const SimulatedRobot& other) {
+    return SimulatedRobot(other.truth_, other.cfg_, ParametersTag{});
+  }
 
   /// Sets the true state x = [q; qd] (true angles, not encoder readings) and time; clears inputs.
   void reset(const Vec4& x_true, double t = 0.0);
@@ -72,6 +77,9 @@ class SimulatedRobot final : public RobotBackend, public GroundTruth {
   int dropped_commands() const { return dropped_; }
 
  private:
+  struct ParametersTag {};
+  SimulatedRobot(const RobotParams& truth, const PlantConfig& cfg, ParametersTag)
+      : truth_(truth), cfg_(cfg) {}
   struct Pending {
     double t_effective;
     Vec2 u;

@@ -26,7 +26,12 @@ struct VisionFeedback {
 /// Builds camera feedback for `mode` (vision or fused) from the scene's `camera:` section (or the
 /// default synthetic camera when the scene has none), for loop periods up to `max_period` [s].
 /// Allocates (images, rings); nothing allocates once the loop runs. `robot` must outlive it.
+/// `camera_thread`: render and measure on a camera thread of the backend's own, never on the
+/// loop's (armop serve, wall-clock time; the loop then runs at `max_period`, the truth is
+/// published that far ahead); false: in the loop's read, deterministic on simulated time (armop
+/// simulate). See control/camera_feedback.hpp.
 VisionFeedback make_vision_feedback(const Scene& scene, control::SimulatedRobot& robot,
-                                    control::FeedbackMode mode, double max_period);
+                                    control::FeedbackMode mode, double max_period,
+                                    bool camera_thread = false);
 
 }  // namespace armop
