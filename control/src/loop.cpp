@@ -1,9 +1,11 @@
 #include "armop/control/loop.hpp"
 
+#include <time.h>
+
 #include <algorithm>
+#include <cerrno>
 #include <cmath>
 #include <stdexcept>
-#include <thread>
 
 #include "armop/control/qp_solver.hpp"
 #include "armop/model/dynamics.hpp"
@@ -80,7 +82,16 @@ double WallClock::wait_for_tick(std::uint64_t k) {
   const Clock::time_point due =
       start_ + std::chrono::duration_cast<Clock::duration>(
                    std::chrono::duration<double>(static_cast<double>(k) * period()));
-  std::this_thread::sleep_until(due);
+  // An absolute wake-up on CLOCK_MONOTONIC (steady_clock's clock in libstdc++), as cyclictest
+  // sleeps: std::this_thread::sleep_until(steady) computes `due - now` and sleeps that long on
+  // CLOCK_REALTIME, so any delay between the two (an interrupt, a VM pause) adds to the wake-up's
+  // lateness. One syscall, no allocation; a signal's EINTR sleeps again to the same due time.
+  const auto ns = std::chrono::duration_cast<std::chrono::nanoseconds>(due.time_since_epoch());
+  timespec ts{};
+  ts.tv_sec = static_cast<time_t>(ns.count() / 1'000'000'000);
+  ts.tv_nsec = static_cast<long>(ns.count() % 1'000'000'000);
+  while (::clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, nullptr) == EINTR) {
+  }
   const Clock::time_point woke = Clock::now();
   if (plant_ != nullptr) {
     const double t = std::chrono::duration<double>(woke - start_).count();

@@ -34,7 +34,9 @@ void RunMetrics::add(const RunLogRow& r) {
   s_.fallback_steps += r.status == StepStatus::Fallback ? 1 : 0;
   s_.iterations_max = std::max(s_.iterations_max, r.iterations);
   sum_it_ += r.iterations;
-  if (r.has_disturbance) {
+  // The step that found a non-finite estimate is a controller error that ends the run: its
+  // estimate is not a figure (and would make the mean and the maximum NaN).
+  if (r.has_disturbance && r.disturbance.allFinite()) {
     s_.disturbance_estimated = true;
     s_.disturbance_final = r.disturbance;
     s_.disturbance_max_abs = s_.disturbance_max_abs.cwiseMax(r.disturbance.cwiseAbs());

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <chrono>
+#include <limits>
 
 #include "alloc_guard.hpp"
 #include "armop/control/baselines.hpp"
@@ -141,6 +142,30 @@ TEST(ClosedLoop, AntiWindupRecoversFasterThanAWoundUpIntegrator) {
   const RunSummary s_without = loop.run(b, robot);
   EXPECT_GT(s_with.constrained_steps, 0);
   EXPECT_LT(s_with.rms_e_ee, s_without.rms_e_ee);
+}
+
+// Hand-computed summary (mean of the two finite estimates, elementwise maximum): the error step's
+// NaN estimate, as MpcController reports it when its estimator diverged, stays out of it.
+TEST(RunMetrics, DisturbanceSummaryMatchesHandComputedFiguresAndLeavesOutANonFiniteEstimate) {
+  RunMetrics m(8);
+  RunLogRow r;
+  r.has_disturbance = true;
+  r.disturbance = Vec2(0.5, -1.0);
+  m.add(r);
+  r.disturbance = Vec2(-0.25, 0.5);
+  m.add(r);
+  r.status = StepStatus::Error;
+  r.disturbance = Vec2(std::numeric_limits<double>::quiet_NaN(), 3.0);
+  m.add(r);
+  const RunSummary s = m.summary();
+  EXPECT_EQ(s.steps, 3u);
+  ASSERT_TRUE(s.disturbance_estimated);
+  EXPECT_DOUBLE_EQ(s.disturbance_mean[0], 0.125);
+  EXPECT_DOUBLE_EQ(s.disturbance_mean[1], -0.25);
+  EXPECT_DOUBLE_EQ(s.disturbance_final[0], -0.25);
+  EXPECT_DOUBLE_EQ(s.disturbance_final[1], 0.5);
+  EXPECT_DOUBLE_EQ(s.disturbance_max_abs[0], 0.5);
+  EXPECT_DOUBLE_EQ(s.disturbance_max_abs[1], 1.0);
 }
 
 }  // namespace

@@ -1,6 +1,8 @@
 #include "armop/control/loop.hpp"
 
 #include <gtest/gtest.h>
+#include <sys/resource.h>
+#include <time.h>
 
 #include <memory>
 
@@ -177,6 +179,43 @@ TEST(WallClock, WakesAtAbsoluteDueTimesAndIntegratesThePlantToThem) {
   }
   EXPECT_GE(f.robot.time(), 19 * 0.005 - 1e-9);
   EXPECT_LE(f.robot.time(), last + 1e-9);
+}
+
+// The wake-ups are absolute on CLOCK_MONOTONIC: read on that clock directly (before start(), so
+// earlier than the clock's own tick 0), no wake-up comes before its due time.
+TEST(WallClock, WakesNoEarlierThanItsDueTimeOnClockMonotonic) {
+  WallClock clock(0.002);
+  timespec t0{};
+  ASSERT_EQ(::clock_gettime(CLOCK_MONOTONIC, &t0), 0);
+  clock.start();
+  for (std::uint64_t k = 0; k < 25; ++k) {
+    (void)clock.wait_for_tick(k);
+    timespec t{};
+    ASSERT_EQ(::clock_gettime(CLOCK_MONOTONIC, &t), 0);
+    const double since = static_cast<double>(t.tv_sec - t0.tv_sec) +
+                         1e-9 * static_cast<double>(t.tv_nsec - t0.tv_nsec);
+    EXPECT_GE(since, static_cast<double>(k) * 0.002) << "tick " << k;
+  }
+}
+
+// The loop blocks on nothing but its clock's wait, at most once per tick: the thread's voluntary
+// context switches (getrusage RUSAGE_THREAD: sleeps, futex waits, blocking I/O, faults waiting on
+// a lock) over a run of live ticks are at most the number of ticks.
+TEST(LoopRunner, ALiveRunBlocksAtMostOncePerTickInTheClocksWait) {
+  Fixture f;
+  WallClock clock(f.robot, 0.002);
+  LoopRunner runner(f.p, f.robot, &f.robot, clock, f.sink);
+  runner.begin(f.prog);
+  const std::stop_token none;
+  (void)runner.tick(nullptr, none);  // tick 0 starts the clock (first touches, too)
+  rusage before{};
+  ASSERT_EQ(::getrusage(RUSAGE_THREAD, &before), 0);
+  constexpr int kTicks = 100;
+  for (int i = 0; i < kTicks; ++i) ASSERT_EQ(runner.tick(nullptr, none), LoopStatus::Running);
+  rusage after{};
+  ASSERT_EQ(::getrusage(RUSAGE_THREAD, &after), 0);
+  EXPECT_LE(after.ru_nvcsw - before.ru_nvcsw, kTicks);
+  EXPECT_EQ(runner.timing().ticks, static_cast<std::uint64_t>(kTicks + 1));
 }
 
 TEST(SampleIndex, RoundsToTheNearestSampleAndClamps) {

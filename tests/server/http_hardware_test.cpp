@@ -120,14 +120,6 @@ class HttpHardware : public ::testing::Test {
   std::string stall_note_;
 };
 
-std::size_t column(const json& s, const std::string& name) {
-  for (std::size_t i = 0; i < s["columns"].size(); ++i) {
-    if (s["columns"][i] == name) return i;
-  }
-  ADD_FAILURE() << "no column " << name;
-  return 0;
-}
-
 TEST_F(HttpHardware, StatusNamesTheEmulatedBackendAndEachModulesStateInWords) {
   start({"--backend", "emulated"});
   const json st = status();
@@ -165,7 +157,7 @@ TEST_F(HttpHardware, ARunCompletesOnTheEmulatedModulesWithTheCanIoInEverySample)
   EXPECT_LT(run["metrics"]["max_e_ee"].get<double>(), 5e-3) << run["metrics"].dump();
   const json s = samples(run_id);
   ASSERT_GT(s["rows"].size(), 100U);
-  const std::size_t io = column(s, "io_us");
+  const std::size_t io = test::column_index(s, "io_us");
   for (const json& row : s["rows"]) {
     ASSERT_GT(row[io].get<double>(), 0.0) << row.dump();
   }

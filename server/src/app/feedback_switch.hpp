@@ -5,6 +5,18 @@
 // the tracker measures it, the controller gets the angles). One object for the loop's lifetime,
 // so that the LoopRunner and the wall clock keep their references; the loop thread switches
 // between runs. Allocation-free.
+//
+// It also plays the modules' part for the loop watchdog (armop serve): when the loop thread stalls
+// longer than the scene's hardware.loop_watchdog, the watchdog's thread calls watchdog_halt() and
+// the arm's brakes engage at that moment, as PowerCube modules halt on the watchdog's HALT. The
+// plant lives on the loop's thread, so the loop applies it when it next integrates: the last
+// current acts until the watchdog fired, the brakes after it; from then on the backend reports
+// the fault until it is released.
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cstdio>
+
 #include "armop/control/camera_feedback.hpp"
 #include "armop/control/loop.hpp"
 #include "armop/control/simulated_robot.hpp"
@@ -13,7 +25,21 @@ namespace armop {
 
 class FeedbackSwitch final : public control::RobotBackend, public control::GroundTruth {
  public:
-  explicit FeedbackSwitch(control::SimulatedRobot& plant) : plant_(plant) {}
+  /// `loop_watchdog` [s]: the scene's hardware.loop_watchdog, for the fault's text.
+  explicit FeedbackSwitch(control::SimulatedRobot& plant, double loop_watchdog = 0.2)
+      : plant_(plant) {
+    std::snprintf(watchdog_reason_, sizeof watchdog_reason_,
+                  "the loop watchdog braked the arm: the loop did not tick for longer than "
+                  "hardware.loop_watchdog (%.3g s)",
+                  loop_watchdog);
+  }
+
+  /// Any thread (the loop watchdog's): the loop stalled; the brakes engage as of now.
+  void watchdog_halt() {
+    halt_ns_.store(steady_ns(), std::memory_order_relaxed);
+    halted_.store(true, std::memory_order_release);
+  }
+  bool watchdog_halted() const { return halted_.load(std::memory_order_acquire); }
 
   /// Loop thread, between runs: the camera decorator for the next run (its frame clock starts
   /// at the plant's time now), or nullptr for the plant's encoders.
@@ -25,22 +51,38 @@ class FeedbackSwitch final : public control::RobotBackend, public control::Groun
 
   /// The wall clock's plant: the decorator integrates the plant piecewise around its exposures.
   void advance(double dt) {
-    if (camera_ != nullptr) {
-      camera_->advance(dt);
-    } else {
-      plant_.advance(dt);
+    if (halted_.load(std::memory_order_acquire) && !braked_by_watchdog_) {
+      // The part of this step after the watchdog fired passes on the brakes.
+      const double after =
+          std::clamp(1e-9 * static_cast<double>(steady_ns() - halt_ns_.load()), 0.0, dt);
+      integrate(dt - after);
+      brake_for_watchdog();
+      integrate(after);
+      return;
     }
+    integrate(dt);
   }
 
   [[nodiscard]] control::RobotStatus read_state(control::JointState& out) override {
-    return active().read_state(out);
+    const control::RobotStatus s = active().read_state(out);
+    if (halted_.load(std::memory_order_acquire)) {
+      if (!braked_by_watchdog_) brake_for_watchdog();
+      return control::RobotStatus::Fault;
+    }
+    return s;
   }
   [[nodiscard]] control::RobotStatus apply_currents(const Vec2& u) override {
+    if (halted_.load(std::memory_order_acquire)) return control::RobotStatus::Fault;
     return active().apply_currents(u);
   }
   void safe_stop() override { active().safe_stop(); }
-  [[nodiscard]] control::RobotStatus release() override { return active().release(); }
+  [[nodiscard]] control::RobotStatus release() override {
+    halted_.store(false, std::memory_order_release);
+    braked_by_watchdog_ = false;
+    return active().release();
+  }
   const char* fault_reason() const override {
+    if (halted_.load(std::memory_order_acquire)) return watchdog_reason_;
     return camera_ != nullptr ? camera_->fault_reason() : plant_.fault_reason();
   }
   Vec2 true_angles() const override { return plant_.true_angles(); }
@@ -49,8 +91,29 @@ class FeedbackSwitch final : public control::RobotBackend, public control::Groun
   control::RobotBackend& active() {
     return camera_ != nullptr ? static_cast<control::RobotBackend&>(*camera_) : plant_;
   }
+  static std::int64_t steady_ns() {
+    return std::chrono::duration_cast<std::chrono::nanoseconds>(
+               std::chrono::steady_clock::now().time_since_epoch())
+        .count();
+  }
+  void integrate(double dt) {
+    if (camera_ != nullptr) {
+      camera_->advance(dt);
+    } else {
+      plant_.advance(dt);
+    }
+  }
+  void brake_for_watchdog() {
+    plant_.safe_stop();
+    braked_by_watchdog_ = true;
+  }
+
   control::SimulatedRobot& plant_;
   control::CameraFeedback* camera_ = nullptr;
+  std::atomic<bool> halted_{false};
+  std::atomic<std::int64_t> halt_ns_{0};
+  bool braked_by_watchdog_ = false;  // loop thread
+  char watchdog_reason_[160] = {};
 };
 
 }  // namespace armop

@@ -58,6 +58,11 @@ class LoopWatchdog {
   void disarm() { armed_.store(false, std::memory_order_release); }
   void kick();
   bool fired() const { return fired_.load(std::memory_order_acquire); }
+  /// After the robot was made safe and released again: a watchdog that fired may fire again.
+  void rearm() {
+    kick();
+    fired_.store(false, std::memory_order_release);
+  }
 
  private:
   double timeout_;
@@ -89,8 +94,9 @@ class HardwareBackend {
   PowerCubeDriver& driver() { return *driver_; }
   control::LoopClock& clock() { return *clock_; }
   CanTransport& transport() { return *transport_; }
-  /// The emulated plant's true angles (emulated backend), else nullptr.
-  const control::GroundTruth* truth() const { return plant_.get(); }
+  /// The emulated plant's true angles (emulated backend), else nullptr. Read under the bus's
+  /// lock: the plant advances whenever a frame is sent, from any thread.
+  const control::GroundTruth* truth() const { return plant_ ? &truth_ : nullptr; }
   PowerCubeEmulator* emulator() { return emulator_.get(); }
   VirtualBus* bus() { return bus_.get(); }
   const std::string& description() const { return description_; }
@@ -105,6 +111,17 @@ class HardwareBackend {
   std::unique_ptr<PowerCubeDriver> driver_;
   std::unique_ptr<TransportClock> clock_;
   std::string description_;
+  class BusLockedTruth final : public control::GroundTruth {
+   public:
+    explicit BusLockedTruth(const HardwareBackend& b) : b_(b) {}
+    Vec2 true_angles() const override {
+      return b_.bus_->locked([&] { return b_.plant_->true_angles(); });
+    }
+
+   private:
+    const HardwareBackend& b_;
+  };
+  BusLockedTruth truth_{*this};
 };
 
 }  // namespace armop::hardware

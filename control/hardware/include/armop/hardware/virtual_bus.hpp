@@ -106,6 +106,14 @@ class VirtualBus {
   /// Time of the next delivery [s] (infinity when the wire is idle and nothing waits).
   double next_event() const;
   BusStats stats() const;
+  /// Runs f() with the bus locked, so what nodes change in on_frame / on_time (an emulated
+  /// plant) reads consistently on a thread other than the one sending (a watchdog's halt pumps
+  /// the bus too). f must not call the bus.
+  template <class F>
+  decltype(auto) locked(F&& f) const {
+    std::lock_guard<std::mutex> lock(mutex_);
+    return f();
+  }
   int bitrate() const { return bitrate_; }
   BusTime& time() { return time_; }
 
