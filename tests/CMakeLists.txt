@@ -52,6 +52,9 @@ target_link_libraries(server_connection_gate_test PRIVATE PkgConfig::HTTPLIB)
 # --- server_http_security_test (owner: sec) ---
 target_link_libraries(server_http_security_test PRIVATE PkgConfig::HTTPLIB nlohmann_json::nlohmann_json)
 # --- end server_http_security_test ---
+# --- server_http_hardening_test (owner: serveh) ---
+target_link_libraries(server_http_hardening_test PRIVATE PkgConfig::HTTPLIB nlohmann_json::nlohmann_json)
+# --- end server_http_hardening_test ---
 
 # --- fuzz targets and their corpus replays (owner: harden) ---
 option(ARMOP_FUZZ_REPLAY "Build and register the fuzz corpora's replay tests (fuzz_replay_*)" ON)

@@ -53,9 +53,12 @@ trap cleanup EXIT
 fail() { echo "load: $*" >&2; [ -f "$work/serve.err" ] && tail -5 "$work/serve.err" >&2; exit 1; }
 
 cat > "$work/scene-500hz.yaml" <<EOF
-# tests/load/run.sh: the default scene at 500 Hz.
+# tests/load/run.sh: the default scene at 500 Hz. The run must outlast the load to be measured:
+# armop serve stops a run after 5 missed deadlines in a row (safe_stop.max_missed_deadlines, on
+# the simulated backend too), which at 2 ms is any 10 ms stall; here misses are counted instead.
 extends: $root/scenes/powercube-2dof/scene.yaml
 control: {dt: 0.002}
+safe_stop: {max_missed_deadlines: 0}
 EOF
 
 # The default of 32 live streams would refuse 18 of the 50 clients.

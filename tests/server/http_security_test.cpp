@@ -12,7 +12,10 @@
 //    the data directory (../ and URL-encoded traversal);
 //  - run logs are reached by id only: no route has a parameter other than an id, ids that are not
 //    the server's own are 404, query parameters that look like file names are ignored;
-//  - the data directory is created 0700 and every file in it 0600 (even with umask 0).
+//  - the data directory is created 0700 and every file in it 0600 (even with umask 0); an existing
+//    one open to group or others is narrowed to 0700 (its files to 0600) with a warning on
+//    stderr; a readable tokens file, or a directory or file of another user, is refused with
+//    the reason and left as it was.
 //
 // Waiting loops have generous bounds that only keep a broken server from hanging the suite; no
 // assertion depends on how fast anything is.
@@ -20,7 +23,9 @@
 #include <httplib.h>
 #include <signal.h>
 #include <sys/stat.h>
+#include <unistd.h>
 
+#include <cerrno>
 #include <chrono>
 #include <cstring>
 #include <filesystem>
@@ -205,14 +210,8 @@ class HttpSecurity : public ::testing::Test {
     return id;
   }
   json wait_for_end(const std::string& run) {
-    json doc;
-    for (int i = 0; i < 1200; ++i) {
-      doc = get("/api/runs/" + run);
-      if (doc.value("outcome", "running") != "running") return doc;
-      std::this_thread::sleep_for(100ms);
-    }
-    ADD_FAILURE() << "run " << run << " did not end: " << doc.dump();
-    return doc;
+    auto c = client();
+    return test::wait_run_end(c, op_, run);
   }
   /// A run of `plan_id` stopped by the operator once it has samples; its id.
   std::string stopped_run(const std::string& plan_id) {
@@ -589,6 +588,95 @@ TEST_F(HttpSecurity, DataDirectoryIs0700AndEveryFileIn0600EvenWithUmaskZero) {
   for (const auto& e : fs::recursive_directory_iterator(data())) {
     EXPECT_EQ(mode(e.path()) & 077, 0U) << e.path() << " after a restart";
   }
+}
+
+mode_t mode_of(const fs::path& p) {
+  struct stat st {};
+  EXPECT_EQ(::lstat(p.c_str(), &st), 0) << p;
+  return st.st_mode & 07777;
+}
+
+TEST_F(HttpSecurity, AnExistingDataDirectoryOpenToOthersIsNarrowedWithAWarning) {
+  start();
+  const std::string plan_id = plan(kP2P);
+  ASSERT_FALSE(stopped_run(plan_id).empty());
+  const std::string token = server_->operator_token();
+  server_->terminate(SIGTERM);
+  // Opened up meanwhile (an archive unpacked, a chmod -R): the directory and the database files.
+  fs::permissions(data(), fs::perms(0777));
+  std::vector<fs::path> widened;
+  for (const char* f : {"armop.db", "armop.db-wal", "armop.db-shm", "armop.lock"}) {
+    if (fs::exists(data() / f)) {
+      fs::permissions(data() / f, fs::perms(0666));
+      widened.push_back(data() / f);
+    }
+  }
+  ASSERT_FALSE(widened.empty());
+  start();
+  EXPECT_EQ(mode_of(data()), 0700U);
+  for (const auto& e : fs::recursive_directory_iterator(data())) {
+    EXPECT_EQ(mode_of(e.path()) & 077, 0U) << e.path();
+  }
+  const std::string err = server_->stderr_text();
+  EXPECT_NE(err.find("warning: the data directory " + data().string() + " was mode 0777"),
+            std::string::npos)
+      << err;
+  for (const fs::path& f : widened) {
+    EXPECT_NE(err.find(f.string() + " was mode 0666; it is now 0600"), std::string::npos)
+        << f << ": " << err;
+  }
+  // The same tokens and history: nothing was replaced.
+  EXPECT_EQ(server_->operator_token(), token);
+  EXPECT_EQ(get("/api/plans").size(), 1U);
+  // A server started on the narrowed directory has nothing more to say.
+  server_->terminate(SIGTERM);
+  start();
+  const std::string again = server_->stderr_text().substr(err.size());
+  EXPECT_EQ(again.find("was mode"), std::string::npos) << again;
+}
+
+TEST_F(HttpSecurity, ATokensFileOthersCanReadIsRefusedAndLeftAsItWas) {
+  start();
+  server_->terminate(SIGTERM);
+  const fs::path tokens = data() / "tokens.json";
+  const std::string text = slurp(tokens.string());
+  fs::permissions(tokens, fs::perms(0644));
+  const CliResult r = run_armop("serve --port 0 --data " + data().string(), dir_);
+  EXPECT_EQ(r.exit_code, 1) << r.err;
+  EXPECT_NE(r.err.find("chmod 600 " + tokens.string()), std::string::npos) << r.err;
+  EXPECT_EQ(r.out.find("operator URL"), std::string::npos) << "it served: " << r.out;
+  EXPECT_EQ(mode_of(tokens), 0644U);
+  EXPECT_EQ(slurp(tokens.string()), text);
+}
+
+TEST_F(HttpSecurity, ADataDirectoryOfAnotherUserIsRefusedAndLeftAsItWas) {
+  // Root makes one (owned by nobody); any other user is refused /tmp, which root owns.
+  const bool root = ::geteuid() == 0;
+  fs::path other = "/tmp";
+  if (root) {
+    other = dir_ / "foreign";
+    fs::create_directories(other);
+    fs::permissions(other, fs::perms(0777));
+    ASSERT_EQ(::chown(other.c_str(), 65534, 65534), 0) << std::strerror(errno);
+  }
+  const mode_t before = mode_of(other);
+  const CliResult r = run_armop("serve --port 0 --data " + other.string(), dir_);
+  EXPECT_EQ(r.exit_code, 1) << r.err;
+  EXPECT_NE(r.err.find(other.string() + " belongs to uid"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("nothing was changed"), std::string::npos) << r.err;
+  EXPECT_EQ(mode_of(other), before);
+  if (!root) return;
+  EXPECT_TRUE(fs::is_empty(other)) << "files were created in another user's directory";
+
+  // Our own directory holding another user's database (planted there): refused the same way.
+  start();
+  server_->terminate(SIGTERM);
+  ASSERT_EQ(::chown((data() / "armop.db").c_str(), 65534, 65534), 0) << std::strerror(errno);
+  const CliResult planted = run_armop("serve --port 0 --data " + data().string(), dir_);
+  EXPECT_EQ(planted.exit_code, 1) << planted.err;
+  EXPECT_NE(planted.err.find((data() / "armop.db").string() + " belongs to uid 65534"),
+            std::string::npos)
+      << planted.err;
 }
 
 }  // namespace

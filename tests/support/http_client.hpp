@@ -1,6 +1,7 @@
 #pragma once
 // The HTTP tests' client for one `armop serve` child on loopback (ServeProcess): timeouts that
 // only keep a broken server from hanging the suite.
+#include <gtest/gtest.h>
 #include <httplib.h>
 
 #include <chrono>
@@ -47,6 +48,32 @@ inline std::pair<std::string, nlohmann::json> plan_and_wait(httplib::Client& c,
     std::this_thread::sleep_for(std::chrono::milliseconds(100));
   }
   return {id, plan};
+}
+
+/// Polls GET /api/runs/{id} until the run's outcome is no longer "running" (each answer is
+/// expected to be 200; the bound of two minutes only keeps a broken server from hanging a test).
+/// Returns the last run document seen.
+inline nlohmann::json wait_run_end(httplib::Client& c, const httplib::Headers& headers,
+                                   const std::string& id) {
+  nlohmann::json run;
+  for (int i = 0; i < 1200; ++i) {
+    auto r = c.Get("/api/runs/" + id, headers);
+    EXPECT_TRUE(r && r->status == 200) << "/api/runs/" << id << ": " << (r ? r->body : "no answer");
+    run = r && r->status == 200 ? body_of(r) : nlohmann::json();
+    if (run.value("outcome", "running") != "running") return run;
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  ADD_FAILURE() << "run " << id << " did not end: " << run.dump();
+  return run;
+}
+
+/// The index of column `name` in a GET /api/runs/{id}/samples document.
+inline std::size_t column_index(const nlohmann::json& samples, const std::string& name) {
+  for (std::size_t i = 0; i < samples["columns"].size(); ++i) {
+    if (samples["columns"][i] == name) return i;
+  }
+  ADD_FAILURE() << "no column " << name;
+  return 0;
 }
 
 }  // namespace armop::test

@@ -20,6 +20,8 @@ const char* to_string(ErrorKind kind) {
       return "io";
     case ErrorKind::Cancelled:
       return "cancelled";
+    case ErrorKind::Unavailable:
+      return "unavailable";
   }
   return "unknown";
 }

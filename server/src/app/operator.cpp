@@ -301,6 +301,14 @@ struct ActiveRun {
   /// Why its samples could not be stored (the writer's; "" while they are): the writer then asks
   /// the loop for a safe stop, since a run whose log cannot be kept must not go on.
   std::string storage_error;
+  /// The stop sequence the loop ran when the run did not complete (the scene's safe_stop: ramp
+  /// or hold, then the halt): the current of each of its ticks (sized before the run for the
+  /// policy's ticks; the loop thread writes, the writer reads after the end), how many ticks it
+  /// had, the samples run before it and whether the backend's halt (brakes) ran.
+  std::vector<Vec2> stop_currents;
+  std::size_t stop_ticks = 0;
+  std::uint32_t stop_after = 0;
+  bool halted = false;
 };
 
 std::int64_t wall_ns() {
@@ -368,6 +376,68 @@ struct PlanJob {
   std::stop_source cancel;
 };
 
+// A deliberately stalled loop (fault injection: `armop serve --fault
+// loop-stall=DURATION[,after=TIME]`, any backend): once, when a run has run TIME of its samples,
+// the loop thread sleeps DURATION, as if the host kept it off the CPU. The loop watchdog and the
+// deadline-miss streak are what should catch it.
+struct LoopStallFault {
+  double duration = 0.0;  // [s]; 0: none
+  double after = 0.0;     // [s] of the run's samples
+  bool done = false;      // loop thread
+};
+
+bool is_loop_stall(const std::string& f) { return f.rfind("loop-stall", 0) == 0; }
+
+// "2s", "500ms", "0.5s" -> seconds; false for anything else.
+bool parse_seconds(const std::string& text, double& out) {
+  std::size_t used = 0;
+  double v = 0.0;
+  try {
+    v = std::stod(text, &used);
+  } catch (const std::exception&) {
+    return false;
+  }
+  const std::string unit = text.substr(used);
+  if (unit == "s") {
+    out = v;
+  } else if (unit == "ms") {
+    out = v * 1e-3;
+  } else {
+    return false;
+  }
+  return std::isfinite(out) && out >= 0.0;
+}
+
+LoopStallFault parse_loop_stall(const std::vector<std::string>& faults) {
+  LoopStallFault stall;
+  for (const std::string& f : faults) {
+    if (!is_loop_stall(f)) continue;
+    auto bad = [&f](const std::string& why) {
+      throw Error(ErrorKind::InvalidRequest, "fault",
+                  "'" + f + "': " + why + " (loop-stall=DURATION[,after=TIME], e.g. "
+                  "loop-stall=1s,after=2s)");
+    };
+    if (stall.duration > 0.0) bad("only one loop-stall may be given");
+    std::vector<std::string> parts;
+    std::size_t start = 0;
+    for (std::size_t comma; (comma = f.find(',', start)) != std::string::npos; start = comma + 1) {
+      parts.push_back(f.substr(start, comma - start));
+    }
+    parts.push_back(f.substr(start));
+    if (parts[0].rfind("loop-stall=", 0) != 0 ||
+        !parse_seconds(parts[0].substr(11), stall.duration) || stall.duration <= 0.0 ||
+        stall.duration > 60.0) {
+      bad("the stall needs a duration from 1 ms to 60 s");
+    }
+    for (std::size_t i = 1; i < parts.size(); ++i) {
+      if (parts[i].rfind("after=", 0) != 0 || !parse_seconds(parts[i].substr(6), stall.after)) {
+        bad("expected after=TIME, got '" + parts[i] + "'");
+      }
+    }
+  }
+  return stall;
+}
+
 }  // namespace
 
 struct Operator::Impl {
@@ -376,6 +446,7 @@ struct Operator::Impl {
 
   // Setup.
   OperatorOptions options;
+  LoopStallFault loop_stall;  // injected (loop thread after start)
   Scene scene;
   RunStore store;
   // The HTTP side bounds the streams (armop serve --max-streams, at most 1024); the hub's own
@@ -401,6 +472,10 @@ struct Operator::Impl {
   control::LoopRunner runner;
   control::HoldController hold;
   StateSnapshot snapshot;
+  /// Halts the robot (the modules' HALT, the simulated arm's brakes) when the loop thread does
+  /// not tick for the scene's hardware.loop_watchdog while it commands the arm (running or
+  /// holding). The loop kicks it every tick and disarms it around its blocking setup calls.
+  std::unique_ptr<hardware::LoopWatchdog> watchdog;
 
   // Mailbox (callers -> loop): lock-free.
   std::atomic<ActiveRun*> pending{nullptr};
@@ -437,6 +512,9 @@ struct Operator::Impl {
 
   void loop_main();
   void do_module_command(ModuleCommand& c, bool& braked);  // loop thread, between runs
+  // Loop thread: records a tick of the run's stop sequence (the safe_stop ramp or hold).
+  void note_stop_tick(ActiveRun& run, control::LoopStatus status, std::uint32_t samples_before);
+  json stop_sequence_json(const ActiveRun& run) const;  // writer, after the run's end
   json module_command(ModuleCommand::Kind kind, int id);
   json modules_doc(const StateSnapshot::Values& v) const;
   void post_end(const RunEnd& end);  // loop thread
@@ -538,14 +616,18 @@ BackendParts make_operator_backend(const Scene& scene, const OperatorOptions& op
   const hardware::BackendSpec spec =
       hardware::BackendSpec::parse(opts.backend == "simulated" ? "sim" : opts.backend);
   BackendOptions o;
-  o.faults = parse_faults(spec, opts.faults);
+  std::vector<std::string> bus_faults;  // the emulator's; a loop stall is the operator's own
+  for (const std::string& f : opts.faults) {
+    if (!is_loop_stall(f)) bus_faults.push_back(f);
+  }
+  o.faults = parse_faults(spec, bus_faults);
   o.dt = scene.control.dt;
   o.start_pose = start_pose(scene);  // the emulated arm rests in its rest pose
   BackendParts b = make_backend(scene, spec, o);
   if (b.sim) {
     // The loop drives the plant through the switch, so that a run may close the loop through
     // the camera; the wall clock advances whichever is active.
-    feedback_switch = std::make_unique<FeedbackSwitch>(*b.sim);
+    feedback_switch = std::make_unique<FeedbackSwitch>(*b.sim, scene.hardware.loop_watchdog);
     b.sim_clock = std::make_unique<control::WallClock>(*feedback_switch, o.dt);
     b.robot = feedback_switch.get();
     b.truth = feedback_switch.get();
@@ -558,8 +640,9 @@ json camera_stats_json(const control::CameraFeedbackStats& c) {
   return json{{"frames", c.frames},
               {"lost", c.lost},
               {"held", c.held},
+              {"frames_on_loop_thread", c.loop_thread_frames},
               {"encoder_samples", c.encoder_samples},
-              {"last_lost_reason", c.last_lost_reason},
+              {"last_lost_reason", std::string(c.last_lost_reason)},
               {"max_abs_deviation", vec2_json(c.max_abs_deviation)},
               {"max_abs_camera_error", vec2_json(c.max_abs_camera_error)},
               {"max_frame_age", c.max_frame_age},
@@ -572,6 +655,7 @@ json camera_stats_json(const control::CameraFeedbackStats& c) {
 
 Operator::Impl::Impl(const OperatorOptions& opts)
     : options(opts),
+      loop_stall(parse_loop_stall(opts.faults)),
       scene(load_scene(opts.scene_path)),
       store(opts.data_dir),
       backend(make_operator_backend(scene, opts, feedback_switch)),
@@ -580,6 +664,12 @@ Operator::Impl::Impl(const OperatorOptions& opts)
       runner(scene.robot, robot, backend.truth, clock, sink),
       hold(scene.robot, scene.control.pid, scene.control.dt) {
   scene_doc = make_scene_doc(scene);
+  // Every backend stops as the scene's safe_stop: says (streaks, a joint limit ahead, the ramp or
+  // hold before the halt), so that a stop looks in simulation as it does on the arm. What follows
+  // a completed trajectory is the server's idle policy (server.idle: hold or brake), not a halt.
+  control::SafeStopPolicy policy = scene.safe_stop.policy;
+  policy.stop_at_end = false;
+  runner.set_safe_stop(policy);
   const Vec2 q0 = start_pose(scene);
   if (backend.sim) {
     // The simulated arm starts at rest in its rest pose, held there.
@@ -592,11 +682,6 @@ Operator::Impl::Impl(const OperatorOptions& opts)
     // The modules start halted, on their brakes, until a run releases them.
     driver = &backend.hw->driver();
     driver->read_module_states();  // as setup left them (halted), for the status
-    // The scene's ramp/hold before a halt; what follows a completed trajectory is the server's
-    // idle policy (server.idle: hold or brake), not a halt.
-    control::SafeStopPolicy policy = scene.safe_stop.policy;
-    policy.stop_at_end = false;
-    runner.set_safe_stop(policy);
     control::JointState js;
     if (robot.read_state(js) != control::RobotStatus::Ok) {
       throw Error(ErrorKind::Io, "backend",
@@ -606,6 +691,12 @@ Operator::Impl::Impl(const OperatorOptions& opts)
   }
   for (const std::string& id : store.aborted_at_open()) {
     last_stop_reason = "run " + id + " was aborted: the server ended while it ran";
+  }
+  const double dog_timeout = scene.hardware.loop_watchdog;
+  if (FeedbackSwitch* fs = feedback_switch.get()) {
+    watchdog = std::make_unique<hardware::LoopWatchdog>(dog_timeout, [fs] { fs->watchdog_halt(); });
+  } else if (hardware::PowerCubeDriver* d = driver) {
+    watchdog = std::make_unique<hardware::LoopWatchdog>(dog_timeout, [d] { d->watchdog_halt(); });
   }
   publish_snapshot(Mode::Holding);
   open_camera();
@@ -639,8 +730,8 @@ void Operator::Impl::open_camera() {
 // thread the parts overlap in time rather than add up; the shares say where the work goes.
 json Operator::Impl::cycle_doc(const StateSnapshot::Values& v,
                                const std::optional<std::pair<double, double>>& run_camera) const {
-  // During a camera run, the run's own camera (rendered and measured in the loop) is the cycle's;
-  // otherwise the preview camera's figures.
+  // During a camera run, the run's own camera (rendered and measured on its camera thread) is
+  // the cycle's; otherwise the preview camera's figures.
   CameraService::CycleTimes c = camera ? camera->cycle_times() : CameraService::CycleTimes{};
   if (run_camera) c = {run_camera->first, run_camera->second};
   const char* source = run_camera ? "run" : camera ? "preview" : "none";
@@ -743,7 +834,11 @@ void Operator::Impl::loop_main() {
   while (!quit.load(std::memory_order_acquire)) {
     if (run == nullptr) {
       if (ActiveRun* next = pending.exchange(nullptr, std::memory_order_acq_rel)) {
-        if (braked) braked = robot.release() != control::RobotStatus::Ok;
+        if (braked) {
+          if (watchdog) watchdog->disarm();  // a CAN release is setup: it blocks for a while
+          braked = robot.release() != control::RobotStatus::Ok;
+          if (!braked && watchdog) watchdog->rearm();
+        }
         if (braked) {
           fault.store(true, std::memory_order_release);
           post_end(
@@ -757,10 +852,13 @@ void Operator::Impl::loop_main() {
         }
       }
       if (ModuleCommand* c = module_request.exchange(nullptr, std::memory_order_acq_rel)) {
+        if (watchdog) watchdog->disarm();
         do_module_command(*c, braked);
       }
       if (clear_fault_request.exchange(false, std::memory_order_acq_rel)) {
+        if (watchdog) watchdog->disarm();
         if (robot.release() == control::RobotStatus::Ok) {
+          if (watchdog) watchdog->rearm();
           fault.store(false, std::memory_order_release);
           idle_fault.store(false, std::memory_order_release);
           braked = false;
@@ -769,7 +867,23 @@ void Operator::Impl::loop_main() {
       }
     }
     const bool holding = !braked && !fault.load(std::memory_order_relaxed);
+    const std::uint32_t samples_before = runner.run_samples();
     const control::LoopStatus status = runner.tick(holding ? &hold : nullptr, token);
+    if (run != nullptr) note_stop_tick(*run, status, samples_before);
+    if (watchdog) {
+      // Watched while the loop commands the arm; braked, a stall changes nothing.
+      if (run != nullptr || holding) {
+        watchdog->arm();  // and kick
+      } else {
+        watchdog->disarm();
+      }
+    }
+    if (run != nullptr && loop_stall.duration > 0.0 && !loop_stall.done &&
+        static_cast<double>(runner.run_samples()) * run->dt >= loop_stall.after) {
+      loop_stall.done = true;
+      // The injected fault (--fault loop-stall): the loop thread is off the CPU for a while.
+      std::this_thread::sleep_for(std::chrono::duration<double>(loop_stall.duration));
+    }
     if (run == nullptr && holding && robot.fault_reason()[0] != '\0') {
       // A fault while holding between runs: halt, latch it, say why.
       robot.safe_stop();  // its stop sequence reads the state words that name the fault
@@ -808,6 +922,8 @@ void Operator::Impl::loop_main() {
           fault.store(true, std::memory_order_release);
         }
       }
+      run->halted = runner.halt_tick() != UINT64_MAX;
+      if (run->stop_ticks == 0) run->stop_after = runner.run_samples();
       post_end({run, status, runner.stop_reason(), runner.run_samples()});
       run = nullptr;
       token = {};
@@ -825,11 +941,29 @@ void Operator::Impl::loop_main() {
   // Shutdown: a moving robot is brought to a safe stop before the loop ends.
   if (run != nullptr) {
     robot.safe_stop();
+    run->halted = true;
+    if (run->stop_ticks == 0) run->stop_after = runner.run_samples();
     if (feedback_switch) feedback_switch->use(nullptr);
     post_end(
         {run, control::LoopStatus::Stopped, "stopped: the server shut down", runner.run_samples()});
   }
+  if (watchdog) watchdog->disarm();
   loop_exited.store(true, std::memory_order_release);
+}
+
+void Operator::Impl::note_stop_tick(ActiveRun& run, control::LoopStatus status,
+                                    std::uint32_t samples_before) {
+  // A tick of the stop sequence runs no controller sample; it follows the stop's detection. A
+  // fault during the sequence halts without applying that tick's current.
+  if (runner.stop_detected_tick() == UINT64_MAX || runner.run_samples() != samples_before ||
+      status == control::LoopStatus::Faulted) {
+    return;
+  }
+  if (run.stop_ticks == 0) run.stop_after = samples_before;
+  if (run.stop_ticks < run.stop_currents.size()) {
+    run.stop_currents[run.stop_ticks] = runner.last_command();
+  }
+  ++run.stop_ticks;
 }
 
 void Operator::Impl::do_module_command(ModuleCommand& c, bool& braked) {
@@ -899,6 +1033,9 @@ void Operator::Impl::record_end(const RunEnd& end, std::vector<RunLogRow>& rows)
   }
   json metrics = metrics_json(summary);
   if (end.run->vision) metrics["camera"] = camera_stats_json(end.run->vision->stats());
+  if (end.status != control::LoopStatus::Completed) {
+    metrics["stop_sequence"] = stop_sequence_json(*end.run);
+  }
   const std::int64_t ended = now_ms();
   try {
     store.finish_run(end.run->id, outcome, reason, metrics.dump(), ended);
@@ -925,6 +1062,20 @@ void Operator::Impl::record_end(const RunEnd& end, std::vector<RunLogRow>& rows)
   std::lock_guard<std::mutex> lock(runs_mutex);
   if (!reason.empty()) last_stop_reason = reason;
   if (current.get() == end.run) current.reset();
+}
+
+json Operator::Impl::stop_sequence_json(const ActiveRun& run) const {
+  const control::SafeStopPolicy& p = scene.safe_stop.policy;
+  json u = json::array();
+  for (std::size_t i = 0; i < std::min(run.stop_ticks, run.stop_currents.size()); ++i) {
+    u.push_back(vec2_json(run.stop_currents[i]));
+  }
+  return json{{"mode", p.mode == control::SafeStopPolicy::Mode::Hold ? "hold" : "ramp"},
+              {"duration", p.duration},
+              {"after_samples", run.stop_after},
+              {"ticks", run.stop_ticks},
+              {"u", std::move(u)},
+              {"halted", run.halted}};
 }
 
 void Operator::Impl::writer_main() {
@@ -1254,7 +1405,8 @@ void Operator::Impl::run_plan(const PlanJob& job) {
 
 void Operator::Impl::check_camera_feedback(const std::string& feedback) const {
   // The loop closes through pixels on the simulated plant only: the synthetic camera renders the
-  // plant's true state at each exposure inside the loop (control::CameraFeedback).
+  // plant's true state at each exposure, which the loop publishes to the run's camera thread
+  // (control::CameraFeedback with camera_thread).
   if (!backend.sim) {
     bad_field("feedback", "feedback '" + feedback + "' needs the simulated backend (armop serve "
                           "--backend sim); this server drives the " + backend.description);
@@ -1264,7 +1416,8 @@ void Operator::Impl::check_camera_feedback(const std::string& feedback) const {
 void Operator::Impl::attach_camera_feedback(ActiveRun& run, const std::string& feedback,
                                             double dt) const {
   VisionFeedback v =
-      make_vision_feedback(scene, *backend.sim, *control::parse_feedback_mode(feedback), dt);
+      make_vision_feedback(scene, *backend.sim, *control::parse_feedback_mode(feedback), dt,
+                           /*camera_thread=*/true);  // the loop never renders
   run.camera = std::move(v.camera);
   run.vision = std::move(v.backend);
   run.camera_description = std::move(v.description);
@@ -1373,6 +1526,10 @@ std::unique_ptr<ActiveRun> Operator::Impl::prepare_run(const json& j) {
       control::RunPhase::Trajectory, std::move(traj), std::move(main.controller)));
   run->total_samples = run->program.total_samples();
   run->duration = static_cast<double>(run->total_samples) * run->dt;
+  // Room for the stop sequence's currents (the loop allocates nothing): the policy's ticks.
+  const double stop_duration = scene.safe_stop.policy.duration;
+  const auto stop_ticks = static_cast<std::size_t>(std::ceil(stop_duration / run->dt - 1e-9));
+  run->stop_currents.assign(std::max<std::size_t>(stop_ticks, 1) + 1, Vec2::Zero());
   return run;
 }
 
@@ -1429,6 +1586,7 @@ json Operator::Impl::status_doc() const {
                 {"step_time", v[StateSnapshot::STEP]},
                 {"step_time_max", v[StateSnapshot::MAX_STEP]}};
   loop_doc["io_time"] = v[StateSnapshot::IO];
+  loop_doc["watchdog"] = watchdog ? json(scene.hardware.loop_watchdog) : json(nullptr);
   loop_doc["cycle"] = cycle_doc(v, run_camera);
   json faults = json::array();
   if (m == Mode::Fault) {
@@ -1546,7 +1704,19 @@ json Operator::Impl::module_command(ModuleCommand::Kind kind, int id) {
 
 // --- Operator ----------------------------------------------------------------------------------
 
-Operator::Operator(const OperatorOptions& options) : impl_(std::make_unique<Impl>(options)) {}
+namespace {
+// Options checked before anything (store, backend, threads) is set up.
+const OperatorOptions& validated(const OperatorOptions& o) {
+  if (o.max_queued_plans < 1) {
+    throw Error(ErrorKind::InvalidRequest, "max_queued_plans",
+                "must be at least 1 (a queue of none could never take a plan)");
+  }
+  return o;
+}
+}  // namespace
+
+Operator::Operator(const OperatorOptions& options)
+    : impl_(std::make_unique<Impl>(validated(options))) {}
 
 Operator::~Operator() { shutdown(); }
 
@@ -1666,9 +1836,20 @@ std::string Operator::submit_plan(const nlohmann::json& request) {
   Impl& s = *impl_;
   std::string path_id, candidate;
   (void)plan_request_from(request, s.store, path_id, candidate);  // 400/404 before queueing
-  const std::string id = s.store.insert_plan(path_id, request.dump());
+  std::string id;
   {
+    // The bound is checked and the plan stored and queued under one lock: two submissions cannot
+    // both take the last place, and a refused one leaves no plan row behind.
     std::lock_guard<std::mutex> lock(s.plans_mutex);
+    const std::size_t bound = s.options.max_queued_plans;
+    if (s.plan_queue.size() >= bound) {
+      throw Error(ErrorKind::Unavailable, "",
+                  "the plan queue is full: " + std::to_string(s.plan_queue.size()) +
+                      " plans wait for the planner (armop serve --max-queued-plans " +
+                      std::to_string(bound) +
+                      "); nothing was stored. Try again when one has finished, or cancel one");
+    }
+    id = s.store.insert_plan(path_id, request.dump());
     s.plan_queue.push_back(PlanJob{id, request, {}});
     s.plan_progress[id] = 0.0;
   }

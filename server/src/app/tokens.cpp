@@ -63,11 +63,17 @@ bool read_tokens(const std::string& path, AccessTokens& out) {
   struct stat st {};
   if (::fstat(fd.get(), &st) != 0) io_error(path, "cannot stat (" + errno_text() + ")");
   if (!S_ISREG(st.st_mode)) io_error(path, "not a regular file");
+  if (st.st_uid != ::geteuid()) {
+    io_error(path, "the access tokens belong to uid " + std::to_string(st.st_uid) +
+                       ", not to this user: whoever wrote them knows them. Delete the file to "
+                       "create new tokens");
+  }
   if ((st.st_mode & 077) != 0) {
     char mode[8];
     std::snprintf(mode, sizeof mode, "%03o", static_cast<unsigned>(st.st_mode & 0777));
     io_error(path, std::string("the access tokens are readable by group or others (mode ") + mode +
-                       "); run: chmod 600 " + path);
+                       "); run: chmod 600 " + path +
+                       " (or delete it for new tokens if others may have read them)");
   }
   if (st.st_size > static_cast<off_t>(kMaxFileBytes)) io_error(path, "larger than 4 KiB");
   std::string text(static_cast<std::size_t>(st.st_size), '\0');

@@ -2,17 +2,21 @@
 // the access tokens, serves the HTTP API and the browser UI, and shows a live status line until
 // SIGINT/SIGTERM, which bring a moving robot to a safe stop before the process exits 0.
 #include <pthread.h>
+#include <sys/mman.h>
+#include <sys/resource.h>
 #include <unistd.h>
 
 #include <cerrno>
 #include <csignal>
 #include <cstdio>
+#include <cstring>
 #include <ctime>
 #include <memory>
 #include <string>
 #include <vector>
 
 #include "armop/model/error.hpp"
+#include "armop/server/files.hpp"
 #include "armop/server/http_server.hpp"
 #include "armop/server/operator.hpp"
 #include "armop/server/tokens.hpp"
@@ -29,6 +33,7 @@ struct ServeArgs {
   std::string data = "./armop-data";
   int max_upload_mb = 16;
   int max_streams = 32;
+  int max_queued_plans = 16;
   std::string backend = "sim";
   std::vector<std::string> faults;
   std::string camera;  // empty: the scene's camera.source
@@ -39,7 +44,8 @@ const FlagNames kServeFlags = {{"scene", "--scene"}, {"bind", "--bind"},
                                {"data", "--data"},   {"max_upload_bytes", "--max-upload-mb"},
                                {"max_stream_clients", "--max-streams"},
                                {"backend", "--backend"}, {"fault", "--fault"},
-                               {"camera", "--camera"}};
+                               {"camera", "--camera"},
+                               {"max_queued_plans", "--max-queued-plans"}};
 
 /// The host part of a URL for the bound address: brackets for IPv6; the wildcard addresses are
 /// not an address a browser can open, loopback is.
@@ -48,6 +54,32 @@ std::string url_host(const std::string& bind) {
   if (bind == "::" || bind == "[::]") return "[::1]";
   if (bind.find(':') != std::string::npos && bind.front() != '[') return "[" + bind + "]";
   return bind;
+}
+
+// The control loop must not wait for page faults (a fault can queue behind other threads' memory
+// map lock for milliseconds, and an evicted code page is a disk read): the process's memory is
+// locked, now and as it grows, as armop run does, but each page once it is first touched
+// (MCL_ONFAULT): locking every mapping up front pre-faulted ~0.9 GB per server (mostly the 57
+// threads' 8 MiB stacks) for memory nobody uses, while the loop's own pages are touched in its
+// first ticks and preallocated run data is written by the thread that builds it. Only where the
+// lock cannot run out: with CAP_IPC_LOCK (root) or an RLIMIT_MEMLOCK of at least 4 GiB; under a
+// smaller limit MCL_FUTURE would make every allocation beyond it fail. Returns "" when locked,
+// else why not (the server then runs unlocked and warns).
+std::string lock_memory() {
+  rlimit lim{};
+  const bool limit_known = ::getrlimit(RLIMIT_MEMLOCK, &lim) == 0;
+  const bool ample = limit_known && (lim.rlim_cur == RLIM_INFINITY ||
+                                     lim.rlim_cur >= (static_cast<rlim_t>(4) << 30));
+  if (::geteuid() != 0 && !ample) {
+    return "RLIMIT_MEMLOCK is " +
+           (limit_known ? std::to_string(lim.rlim_cur >> 10) + " KiB" : std::string("unknown")) +
+           ", too small to lock the server (raise it: ulimit -l unlimited, LimitMEMLOCK=infinity "
+           "in a systemd unit, or grant CAP_IPC_LOCK)";
+  }
+  if (::mlockall(MCL_CURRENT | MCL_FUTURE | MCL_ONFAULT) != 0) {
+    return std::string("mlockall: ") + std::strerror(errno);
+  }
+  return "";
 }
 
 int run_serve(const ServeArgs& a) {
@@ -64,9 +96,24 @@ int run_serve(const ServeArgs& a) {
       throw Error(ErrorKind::InvalidRequest, "max_stream_clients",
                   "must be 1..1024, got " + std::to_string(a.max_streams));
     }
+    if (a.max_queued_plans < 1 || a.max_queued_plans > 1024) {
+      throw Error(ErrorKind::InvalidRequest, "max_queued_plans",
+                  "must be 1..1024, got " + std::to_string(a.max_queued_plans));
+    }
     const sigset_t stop_signals = block_stop_signals();
+    const std::string unlocked = lock_memory();
+    if (!unlocked.empty()) {
+      std::fprintf(stderr,
+                   "armop serve: warning: memory not locked (%s); page faults may delay the "
+                   "control loop\n",
+                   unlocked.c_str());
+    }
 
-    // Tokens first: they create the data directory with owner-only permissions.
+    // The data directory first: created 0700, or an existing one checked to be this user's and
+    // narrowed to 0700 (its files to 0600) with a warning; then the tokens in it.
+    for (const std::string& w : secure_data_dir(a.data)) {
+      std::fprintf(stderr, "armop serve: warning: %s\n", w.c_str());
+    }
     const AccessTokens tokens = load_or_create_tokens(a.data);
     OperatorOptions op_options;
     op_options.scene_path = a.scene;
@@ -74,6 +121,7 @@ int run_serve(const ServeArgs& a) {
     op_options.backend = a.backend;
     op_options.faults = a.faults;
     op_options.camera = a.camera;
+    op_options.max_queued_plans = static_cast<std::size_t>(a.max_queued_plans);
     Operator op(op_options);
 
     HttpOptions http_options;
@@ -92,6 +140,7 @@ int run_serve(const ServeArgs& a) {
                 tokens.viewer_token.c_str());
     std::printf("armop serve: listening on %s port %d; Ctrl-C stops the robot and the server\n",
                 a.bind.c_str(), port);
+    if (unlocked.empty()) std::printf("armop serve: memory locked (mlockall, as pages are touched)\n");
     std::printf("armop serve: backend %s\n",
                 op.status()["backend"]["description"].get<std::string>().c_str());
     const nlohmann::json camera = op.status()["camera"];
@@ -151,6 +200,9 @@ void register_serve(CLI::App& app, CommandList& commands) {
       ->capture_default_str();
   sub->add_option("--max-streams", args->max_streams,
                   "Live-stream (GET /api/events) clients at once; each has its own thread")
+      ->capture_default_str();
+  sub->add_option("--max-queued-plans", args->max_queued_plans,
+                  "Plans that may wait for the planner; more are refused (503) until one is done")
       ->capture_default_str();
   sub->add_option("--backend", args->backend,
                   "sim | emulated | socketcan:IF | socketcand:HOST:PORT[:IF] (as armop run)")

@@ -127,6 +127,11 @@ int status_of(ErrorKind kind) {
       return 413;
     case ErrorKind::Io:
       return 500;
+    // 503, not 429: a full plan queue is the server's capacity, shared by every operator, not
+    // one client's request rate; the same request succeeds once the planner has caught up, which
+    // Retry-After says (http_server.cpp sets it with every 503 from an Error).
+    case ErrorKind::Unavailable:
+      return 503;
   }
   return 500;
 }

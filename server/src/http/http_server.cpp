@@ -737,7 +737,10 @@ void HttpServer::Impl::dispatch(const httplib::Request& req, httplib::Response& 
       send_error(res, 400, "invalid_request", "a field of the request has the wrong type");
     }
   } catch (const Error& e) {
-    send_error(res, http::status_of(e.kind()), to_string(e.kind()), e.what(), e.field());
+    const int status = http::status_of(e.kind());
+    send_error(res, status, to_string(e.kind()), e.what(), e.field());
+    // Unavailable (a full plan queue): the same request may succeed once the planner caught up.
+    if (status == 503) res.set_header("Retry-After", "5");
   } catch (const std::exception& e) {
     // The details go to the server's log, not to the client.
     spdlog::error("http {} {}: {}", req.method, req.path, e.what());

@@ -4,6 +4,7 @@
 #include <cstddef>
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 namespace armop {
 
@@ -20,6 +21,15 @@ void write_file_atomically(const std::string& path, const std::string& contents)
 /// mkdir -p with mode 0700 for every directory it creates (existing ones are left as they are).
 /// Throws armop::Error{Io, "data_dir"} naming the directory.
 void make_private_dirs(const std::string& dir);
+
+/// The operator server's data directory (`armop serve --data`), made private before anything is
+/// read from or written to it: created 0700 if missing; an existing one must belong to this user
+/// (else Error{Io, "data_dir"} naming the owner, and nothing is changed), and the directory and
+/// the files armop keeps in it (armop.db with its -wal/-shm journals, armop.lock) are narrowed to
+/// 0700 / 0600 when group or others had access; each narrowing is returned as a warning sentence.
+/// A file there that is not a regular file, or not this user's, is refused the same way. The
+/// tokens file is left to load_or_create_tokens, which refuses it when others could read it.
+std::vector<std::string> secure_data_dir(const std::string& dir);
 
 /// `bytes` bytes from the kernel's CSPRNG as 2*bytes lowercase hex characters (ids, tokens: they
 /// must be unguessable, not only unique). Throws armop::Error{Io}.

@@ -35,6 +35,10 @@ struct OperatorOptions {
   /// file:GLOB | gst:PIPELINE | none. Empty: the scene's camera.source when the scene has a
   /// camera section, none otherwise.
   std::string camera;
+  /// Plans that may wait for the planner behind the one it is making (armop serve
+  /// --max-queued-plans); a submission beyond is refused (ErrorKind::Unavailable) and stores
+  /// nothing. At least 1.
+  std::size_t max_queued_plans = 16;
 };
 
 class Operator {
@@ -65,7 +69,8 @@ class Operator {
   nlohmann::json path(const std::string& id) const;
   void delete_path(const std::string& id);
 
-  // Plans run as jobs on a planning thread (progress and plan events, cancellable).
+  // Plans run as jobs on a planning thread (progress and plan events, cancellable). submit_plan
+  // throws Error Unavailable, storing nothing, while max_queued_plans plans wait.
   std::string submit_plan(const nlohmann::json& request);
   nlohmann::json plans() const;
   nlohmann::json plan(const std::string& id) const;

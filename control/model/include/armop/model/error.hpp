@@ -18,6 +18,9 @@ enum class ErrorKind {
   TooLarge,    ///< over a size limit (CLI 1, HTTP 413)
   Io,          ///< a file or device failed (CLI 1, HTTP 500)
   Cancelled,   ///< the caller cancelled the work (CLI 1, HTTP 409)
+  /// the server cannot take more of this now (a bounded queue is full); the same request may
+  /// succeed later (CLI 1, HTTP 503 with Retry-After)
+  Unavailable,
 };
 
 const char* to_string(ErrorKind kind);
