@@ -74,6 +74,33 @@ async function shot(page, name) {
 
 const points = (page, id) => page.$eval(`#${id}`, (el) => Number(el.dataset.points || 0));
 
+// Waits for a toast whose text matches `pattern` and checks, in the same instant, that no toast's
+// box intersects the camera panel's figures (image, measured angles, stage times, cycle doughnut
+// and legend) or anything of the main column (workspace, camera, plots, history).
+async function toastsClearOfPanels(page, what, pattern) {
+  const handle = await page.waitForFunction((source) => {
+    const box = (el) => { const r = el.getBoundingClientRect(); return { x: r.left, y: r.top, w: r.width, h: r.height }; };
+    const toasts = [...document.querySelectorAll('#toasts .toast')];
+    if (!toasts.some((el) => new RegExp(source).test(el.textContent))) return null;
+    const camera = document.querySelector('#camera-card');
+    const shown = (el) => el && el.getClientRects().length > 0 && getComputedStyle(el).visibility !== 'hidden';
+    const figures = ['#camera-img', '#camera-note', '#camera-angles', '#camera-stages', '#camera-cycle', '#camera-cycle-legend', '#content']
+      .map((sel) => [sel, document.querySelector(sel)]).filter(([, el]) => shown(el)).map(([sel, el]) => ({ sel, ...box(el) }));
+    return { toasts: toasts.map((el) => ({ text: el.textContent, ...box(el) })), figures, camera: shown(camera) };
+  }, pattern.source, { timeout: 20000 });
+  const { toasts, figures, camera } = await handle.jsonValue();
+  const meet = (a, b) => a.x < b.x + b.w && b.x < a.x + a.w && a.y < b.y + b.h && b.y < a.y + a.h;
+  assert.ok(figures.some((f) => f.sel === '#content'), `${what}: the main column is not shown`);
+  if (camera) assert.ok(figures.some((f) => f.sel === '#camera-cycle'), `${what}: the camera panel shows no cycle figure`);
+  for (const t of toasts) {
+    assert.ok(t.w > 0 && t.h > 0, `${what}: toast "${t.text}" has no size`);
+    for (const f of figures) {
+      assert.ok(!meet(t, f), `${what}: toast "${t.text}" at ${JSON.stringify(t)} covers ${f.sel} at ${JSON.stringify(f)}`);
+    }
+  }
+  return toasts.length;
+}
+
 test('browser end to end: upload, plan, run, stop, history, CSV, viewer', { timeout: 240000 }, async (t) => {
   const exe = process.env.ARMOP_EXE;
   assert.ok(exe && fs.existsSync(exe), `ARMOP_EXE must name the armop executable (got "${exe}")`);
@@ -155,6 +182,8 @@ test('browser end to end: upload, plan, run, stop, history, CSV, viewer', { time
       const answer = page.waitForResponse((r) => r.url().endsWith('/api/runs') && r.request().method() === 'POST');
       await page.click('#start-btn');
       assert.equal((await answer).status(), 201);
+      // The run's toasts ("Run … started", "Approach done") keep clear of the panels.
+      await toastsClearOfPanels(page, 'running', /started|Approach done/);
       await page.waitForFunction(() => Number(document.querySelector('#plot-e').dataset.points || 0) > 5, null, { timeout: 30000 });
       const n1 = await points(page, 'plot-q');
       await page.waitForTimeout(1500);
@@ -203,6 +232,22 @@ test('browser end to end: upload, plan, run, stop, history, CSV, viewer', { time
       assert.equal((await answer).status(), 400);
       await page.waitForSelector('#upload-error:not([hidden])', { timeout: 10000 });
       assert.match(await page.textContent('#upload-error'), /could not be read/);
+      // Stop with nothing moving toasts "Nothing is moving."; the toasts keep clear of the panels.
+      await page.keyboard.press('Escape');
+      // Several at once here (the stop's own toasts may still show): the dock stacks them.
+      await toastsClearOfPanels(page, 'after the error', /Nothing is moving/);
+      // Scrolled down to the plots, the dock stays in view below the header and still covers
+      // nothing of the main column.
+      await page.evaluate(() => window.scrollTo(0, document.body.scrollHeight));
+      await page.keyboard.press('Escape');
+      await toastsClearOfPanels(page, 'scrolled to the plots', /Nothing is moving/);
+      const dock = await page.$eval('#toasts', (el) => {
+        const r = el.getBoundingClientRect();
+        const header = document.querySelector('#topbar').getBoundingClientRect();
+        return { top: r.top, bottom: r.bottom, header: header.bottom, height: window.innerHeight, scrolled: window.scrollY };
+      });
+      assert.ok(dock.scrolled > 0, 'the page did not scroll');
+      assert.ok(dock.top >= dock.header && dock.bottom <= dock.height, `the toast dock is out of view: ${JSON.stringify(dock)}`);
       await shot(page, '6-error');
     });
 

@@ -45,8 +45,13 @@ export const fmt = {
   short: (id) => (id ? id.replace(/^(run|plan|path)_/, '').slice(0, 8) : '–'),
 };
 
+// Toasts go to the dock at the top of the sidebar (#toasts), newest first; beyond four the oldest
+// leave, so the dock stays short.
+const MAX_TOASTS = 4;
 export function toast(message, level = 'error', ms = 6000) {
   const el = h('div', { class: `toast ${level}`, role: 'status' }, message);
-  document.getElementById('toasts').append(el);
+  const dock = document.getElementById('toasts');
+  dock.prepend(el);
+  while (dock.children.length > MAX_TOASTS) dock.lastElementChild.remove();
   setTimeout(() => el.remove(), ms);
 }
