@@ -15,7 +15,9 @@
 //
 // Include this header from exactly ONE translation unit of a test executable (each
 // tests/<module>/<name>_test.cpp is its own executable): it defines the allocator symbols.
-// glibc only (it forwards to __libc_malloc and friends).
+// glibc only (it forwards to __libc_malloc and friends). Under AddressSanitizer or
+// ThreadSanitizer (tests/sanitize.sh), which own the allocator, it counts through the sanitizer's
+// allocation hooks instead, so the same assertions hold in the sanitized builds.
 
 #include <cerrno>
 #include <cstddef>
@@ -25,7 +27,20 @@
 #error "alloc_guard.hpp forwards to glibc's __libc_malloc; port it before using it elsewhere"
 #endif
 
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+#define ARMOP_ALLOC_GUARD_SANITIZER_HOOKS 1
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer) || __has_feature(thread_sanitizer)
+#define ARMOP_ALLOC_GUARD_SANITIZER_HOOKS 1
+#endif
+#endif
+
 extern "C" {
+#ifdef ARMOP_ALLOC_GUARD_SANITIZER_HOOKS
+// The sanitizers' runtimes export it (sanitizer/allocator_interface.h, not shipped with gcc 12).
+int __sanitizer_install_malloc_and_free_hooks(void (*malloc_hook)(const volatile void*, std::size_t),
+                                             void (*free_hook)(const volatile void*));
+#endif
 void* __libc_malloc(std::size_t size);
 void* __libc_calloc(std::size_t count, std::size_t size);
 void* __libc_realloc(void* ptr, std::size_t size);
@@ -83,6 +98,17 @@ class AllocationCounter {
 
 }  // namespace armop::test
 
+#ifdef ARMOP_ALLOC_GUARD_SANITIZER_HOOKS
+// The sanitizer's allocator calls these for every allocation and free, of every thread; counting
+// stays per thread. realloc shows as an allocation and a free.
+namespace armop::test::alloc_guard_detail {
+inline void on_malloc(const volatile void*, std::size_t size) { count(size); }
+inline void on_free(const volatile void* ptr) {
+  if (ptr != nullptr) ++deallocations;
+}
+inline const int hooks_installed = __sanitizer_install_malloc_and_free_hooks(on_malloc, on_free);
+}  // namespace armop::test::alloc_guard_detail
+#else
 // Interposed allocator entry points. Declared exactly like glibc's (noexcept = __THROW).
 extern "C" {
 void* malloc(std::size_t size) noexcept {
@@ -117,3 +143,4 @@ void free(void* ptr) noexcept {
   __libc_free(ptr);
 }
 }
+#endif
