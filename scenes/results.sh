@@ -40,6 +40,13 @@ legacy() {  # legacy <scene> [extra control lines...] (estimator keys last, inde
     "model_friction_scale: 1.0" "$@"
 }
 
+# armop's default of issue 8 (position weight 10000, R 1.5, the encoder's velocity steps trusted
+# at 0.04 rad/s): the row before last of each table.
+issue8() {  # issue8 <scene>
+  variant "issue8" "$1" "Q: [10000, 10000, 3000, 3000]" "R: [1.5, 1.5]" "estimator:" \
+    "  velocity_noise: 0.04"
+}
+
 table() {  # table <title> <scene> <traj> <legacy scene>
   local title=$1 new=$2 traj=$3 sc=$4
   local q100 kf
@@ -59,18 +66,26 @@ table() {  # table <title> <scene> <traj> <legacy scene>
   run "+ Q x100" "$q100" "$traj" --controller mpc --prediction varying
   run "+ Kalman velocity" "$kf" "$traj" --controller mpc --prediction varying
   run "+ offset-free (armop default before issue 8)" "$sc" "$traj" --controller mpc
-  run "+ Riccati terminal cost, d feedforward, robust tuning = armop default" "$new" "$traj" --controller mpc
+  if [ "${5:-}" = "same" ]; then  # a scene the retuning left as it was (200 ms)
+    run "+ Riccati terminal cost, d feedforward, robust tuning = armop default" "$new" "$traj" \
+      --controller mpc
+    return
+  fi
+  run "+ Riccati terminal cost, d feedforward, robust tuning (armop default of issue 8)" \
+    "$(issue8 "$new")" "$traj" --controller mpc
+  run "+ position weight x10, R 2.5, velocity steps trusted less = armop default" "$new" "$traj" \
+    --controller mpc
 }
 
 legacy20=$(legacy "$scene/scene.yaml" "Q: [10000, 10000, 10, 10]" "R: [1, 1]" \
-  "estimator:" "  initial_disturbance: 1.0")
+  "estimator:" "  initial_disturbance: 1.0" "  velocity_noise: 0.04")
 legacy200=$(legacy "$scene/scene-200ms.yaml" "R: [0.3, 0.3]" \
   "estimator:" "  initial_disturbance: 1.0" "  acceleration_noise: 5.0")
 legacy_tight=$(legacy "$scene/scene-tight-current.yaml" "Q: [10000, 10000, 10, 10]" "R: [1, 1]" \
-  "estimator:" "  initial_disturbance: 1.0")
+  "estimator:" "  initial_disturbance: 1.0" "  velocity_noise: 0.04")
 table "Scenario 1: drawn path, 20 ms" "$scene/scene.yaml" "$work/s1.csv" "$legacy20"
 table "Scenario 2: point to point, 20 ms" "$scene/scene.yaml" "$work/s2.csv" "$legacy20"
-table "Scenario 2 at 200 ms (scene-200ms.yaml)" "$scene/scene-200ms.yaml" "$work/s2.csv" "$legacy200"
+table "Scenario 2 at 200 ms (scene-200ms.yaml)" "$scene/scene-200ms.yaml" "$work/s2.csv" "$legacy200" same
 table "Scenario 1, joint-1 current limited (scene-tight-current.yaml)" "$scene/scene-tight-current.yaml" "$work/s1.csv" "$legacy_tight"
 echo
 echo "Ideal plant (no mismatch), scenario 2, 20 ms:"
@@ -115,6 +130,7 @@ echo "Vision feedback, scenario 2, default controller (armop simulate --feedback
 vtable "Scenario 2 at 200 ms (scene-200ms.yaml)" "$scene/scene-200ms.yaml" "$work/s2.csv" frozen varying
 vtable "Scenario 2 at 20 ms" "$scene/scene.yaml" "$work/s2.csv" frozen varying
 vtable "Scenario 2 at 20 ms, joint offsets 0.2 deg" "$(plant_offsets "$scene/scene.yaml" 0.2)" "$work/s2.csv" varying
+vtable "Scenario 2 at 20 ms, joint offsets 0.2 deg, armop default of issue 8" "$(plant_offsets "$(issue8 "$scene/scene.yaml")" 0.2)" "$work/s2.csv" varying
 vtable "Scenario 2 at 20 ms, joint offsets 0.2 deg, armop default before issue 8" "$(plant_offsets "$legacy20" 0.2)" "$work/s2.csv" varying
 
 # The MPC's prediction over the camera's latency (control.latency_prediction; default model).
@@ -132,4 +148,5 @@ latency_table() {  # latency_table <title> <scene> <prediction>
 }
 latency_table "Scenario 2 at 20 ms, time-varying, vision" "$scene/scene.yaml" varying
 latency_table "Scenario 2 at 20 ms, frozen, vision" "$scene/scene.yaml" frozen
+latency_table "Scenario 2 at 20 ms, frozen, vision, armop default of issue 8" "$(issue8 "$scene/scene.yaml")" frozen
 latency_table "Scenario 2 at 200 ms (scene-200ms.yaml), time-varying, vision" "$scene/scene-200ms.yaml" varying

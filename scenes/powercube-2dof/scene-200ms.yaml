@@ -16,3 +16,4 @@ control:
   model_friction_scale: 0.0
   estimator:
     acceleration_noise: 1.0
+    velocity_noise: 0.04         # [rad/s] tuned with it (scene.yaml trusts the velocity steps less at 20 ms)

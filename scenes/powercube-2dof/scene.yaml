@@ -63,13 +63,16 @@ control:
   dt: 0.02                       # controller period [s]
   controller: mpc                # mpc | pid | ff
   horizon: 5                     # N
-  Q: [10000, 10000, 3000, 3000]  # diag, on [alpha, beta, alpha_dot, beta_dot] (paper: 100, 100, 0.1, 0.1)
-  R: [1.5, 1.5]                  # diag, on input increments
+  Q: [100000, 100000, 3000, 3000]  # diag, on [alpha, beta, alpha_dot, beta_dot] (paper: 100, 100, 0.1, 0.1)
+  R: [2.5, 2.5]                  # diag, on input increments
   terminal_cost: riccati         # stage N weighs the LQR cost-to-go: N = 5 acts like an infinite horizon
   disturbance_rejection: feedforward  # u_ref = u_ff - d_hat: a heavier tool is compensated at once
   model_friction_scale: 0.3      # the MPC counts on 0.3 x the model's friction; d absorbs the rest
   estimator:
     initial_disturbance: 10      # [A] std of d at the start: the first samples identify a payload
+    velocity_noise: 0.06         # [rad/s] the 0.04 rad/s velocity steps read 0 below 0.02 rad/s (a
+                                 # bias in the slow final approach, not white noise): trust them
+                                 # less than their step, the 2^16 position encoder more
   prediction: time_varying       # frozen (the paper) | time_varying
   input_limit: [4.0, 4.0]        # [A]
   state_constraints: true        # joint position and velocity boxes (eq. 26)
