@@ -521,6 +521,9 @@ struct Operator::Impl {
   void writer_main();
   void planner_main();
   void publish_snapshot(Mode mode);
+  // The CAN backends start halted (setup leaves the modules on their brakes), and so does the
+  // simulated arm under server.idle: brake.
+  bool starts_braked() const { return scene.server.idle == "brake" || driver != nullptr; }
   void record_end(const RunEnd& end, std::vector<RunLogRow>& pending_rows);
   void flush(ActiveRun* run, std::vector<RunLogRow>& rows, control::RunMetrics* metrics);
   void run_plan(const PlanJob& job);
@@ -698,7 +701,8 @@ Operator::Impl::Impl(const OperatorOptions& opts)
   } else if (hardware::PowerCubeDriver* d = driver) {
     watchdog = std::make_unique<hardware::LoopWatchdog>(dog_timeout, [d] { d->watchdog_halt(); });
   }
-  publish_snapshot(Mode::Holding);
+  // What the loop starts in, so that a status read before its first tick tells the truth.
+  publish_snapshot(starts_braked() ? Mode::Braked : Mode::Holding);
   open_camera();
   loop_thread = std::thread([this] { loop_main(); });
   writer_thread = std::thread([this] { writer_main(); });
@@ -829,8 +833,7 @@ void Operator::Impl::loop_main() {
   }
   ActiveRun* run = nullptr;
   std::stop_token token;
-  // The CAN backends start halted (setup leaves the modules on their brakes).
-  bool braked = scene.server.idle == "brake" || driver != nullptr;
+  bool braked = starts_braked();
   while (!quit.load(std::memory_order_acquire)) {
     if (run == nullptr) {
       if (ActiveRun* next = pending.exchange(nullptr, std::memory_order_acq_rel)) {
