@@ -261,10 +261,13 @@ TEST_F(HttpCamera, RunFeedbackIsValidated) {
 }
 
 TEST_F(HttpCamera, RunsCloseTheLoopThroughTheCamera) {
-  serve({"--camera", "synthetic"});
-  const std::string plan = done_plan();
   for (const char* feedback : {"vision", "fused"}) {
     SCOPED_TRACE(feedback);
+    // A server of its own for each: under the sanitizers a run may end in a safe stop past a
+    // joint limit, and the next run on that arm is then (rightly) refused its approach move.
+    server_.reset();
+    serve({"--camera", "synthetic"});
+    const std::string plan = done_plan();
     // At the scene's 20 ms (its MPC is tuned for it); the run's camera thread renders and
     // measures the newest frame each sample, the loop takes the newest finished measurement.
     auto r = client().Post("/api/runs", op_, json{{"plan_id", plan}, {"feedback", feedback}}.dump(),
@@ -307,7 +310,9 @@ TEST_F(HttpCamera, RunsCloseTheLoopThroughTheCamera) {
 #else
     const bool tracking_checked = true;
 #endif
-    if (tracking_checked) EXPECT_EQ(ended.value("outcome", ""), "completed") << ended.dump();
+    if (tracking_checked) {
+      EXPECT_EQ(ended.value("outcome", ""), "completed") << ended.dump();
+    }
     const json& cam = ended["metrics"]["camera"];
     ASSERT_TRUE(cam.is_object()) << ended.dump();
     EXPECT_GT(cam["frames"].get<int>(), 0);
