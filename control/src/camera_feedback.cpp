@@ -303,6 +303,9 @@ void CameraFeedback::restart() {
     return frame_mid(e / 3) + static_cast<double>(e % 3 - 1) * half;
   };
   while (event_time(next_event_) <= t0_) ++next_event_;
+  // Wakes a camera thread already waiting: without it the first frame waited for the first
+  // tick's publish, and a loop paced on the camera (the tests' PacedClock) for its give-up.
+  if (cfg_.camera_thread) notify_camera();
 }
 
 void CameraFeedback::advance(double dt) {

@@ -439,6 +439,28 @@ TEST(CameraFeedback, CameraThreadRendersOffTheLoopThreadAndTheLoopTracksThroughI
   EXPECT_LT(r.max_true_error, 0.005);  // 1.16 mm measured
 }
 
+// restart() pushes the run's start to the camera thread and wakes it: a thread already asleep
+// (here: given time to get there) shoots the frame before the run's start without waiting for
+// the loop's first tick. Before the fix it slept until then, and CameraThreadRenders... above,
+// whose clock waits for a frame per tick, lost its 20 s give-up on every tick (a CI time-out).
+TEST(CameraFeedback, ARestartWakesACameraThreadThatIsAlreadyWaiting) {
+  const RobotParams p;
+  SimulatedRobot robot(p, PlantConfig{});
+  FakeCamera cam;
+  CameraFeedbackConfig cfg;
+  cfg.camera_thread = true;
+  cfg.loop_period = 0.02;
+  CameraFeedback feedback(robot, cam, cfg);
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));  // the thread waits by now
+  EXPECT_EQ(cam.done.load(), 0);  // nothing to shoot before the run starts
+  feedback.restart();
+  const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(30);
+  while (cam.done.load() < 1 && std::chrono::steady_clock::now() < give_up) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  }
+  EXPECT_GE(cam.done.load(), 1) << "the camera thread slept through the run's start";
+}
+
 // A camera thread that hangs does not hang the loop: it goes on (held frames, growing age) and
 // after max_blind without a measurement the on_lost policy ends the run in a safe stop. If
 // read_state() waited for the camera, this test would not end.
