@@ -221,7 +221,9 @@ LoopStatus LoopRunner::tick(Controller* idle, const std::stop_token& stop) {
   if (!read_ok)
     return end_program(LoopStatus::Faulted, "robot fault while reading the state", true);
   if (policy_.joint_limit_margin >= 0.0) {
-    const Vec2 ahead = meas_.q + meas_.qd * clock_.period();
+    // Where the arm is when the input computed now has acted for a period: a camera frame
+    // describes the arm meas_.age ago already (encoders: 0), and it moved on meanwhile.
+    const Vec2 ahead = meas_.q + meas_.qd * (meas_.age + clock_.period());
     const Vec2 lo = model_.q_min.array() + policy_.joint_limit_margin;
     const Vec2 hi = model_.q_max.array() - policy_.joint_limit_margin;
     if ((ahead.array() < lo.array()).any() || (ahead.array() > hi.array()).any()) {

@@ -151,6 +151,52 @@ TEST(LoopRunner, AStopRequestEndsTheProgramWithASafeStopBeforeTheNextSample) {
   EXPECT_TRUE(f.robot.braked());
 }
 
+// Hands the loop a chosen measurement (position, velocity, age); currents go to the plant.
+class StaleRobot final : public RobotBackend {
+ public:
+  explicit StaleRobot(SimulatedRobot& plant) : plant_(plant) {}
+  RobotStatus read_state(JointState& out) override {
+    out = meas;
+    return RobotStatus::Ok;
+  }
+  RobotStatus apply_currents(const Vec2& u) override { return plant_.apply_currents(u); }
+  void safe_stop() override { plant_.safe_stop(); }
+  RobotStatus release() override { return plant_.release(); }
+  JointState meas;
+
+ private:
+  SimulatedRobot& plant_;
+};
+
+// The guard looks where the arm is when the next input has acted for a period: a measurement
+// `age` old (a camera frame) is extrapolated over age + dt, not dt. Closed form: 1 deg margin,
+// the arm 3 deg inside it moving at 1 rad/s towards the limit: dt = 20 ms moves it 1.15 deg,
+// 20 ms + 50 ms of age 4.0 deg (past the margin).
+TEST(LoopRunner, TheJointLimitGuardExtrapolatesOverTheMeasurementsAgeClosedForm) {
+  constexpr double kDeg = M_PI / 180.0;
+  for (const double age : {0.0, 0.05}) {
+    SCOPED_TRACE(age);
+    Fixture f;
+    StaleRobot stale(f.robot);
+    stale.meas.q = Vec2(0.0, f.p.q_max[1] - 1.0 * kDeg - 3.0 * kDeg);
+    stale.meas.qd = Vec2(0.0, 1.0);
+    stale.meas.age = age;
+    LoopRunner runner = f.runner(&stale);
+    SafeStopPolicy policy;
+    policy.joint_limit_margin = 1.0 * kDeg;
+    runner.set_safe_stop(policy);
+    runner.begin(f.prog);
+    const LoopStatus s = runner.tick(nullptr, {});
+    if (age == 0.0) {
+      EXPECT_EQ(s, LoopStatus::Running) << runner.stop_reason();
+    } else {
+      EXPECT_EQ(s, LoopStatus::Stopped);
+      EXPECT_STREQ(runner.stop_reason(), "a joint limit is about to be crossed");
+      EXPECT_TRUE(f.robot.braked());
+    }
+  }
+}
+
 TEST(LoopRunner, RunningAProgramAllocatesNothing) {
   Fixture f;
   LoopRunner runner = f.runner();

@@ -313,7 +313,7 @@ TEST_P(FaultMatrix, EndsInASafeStopWithTheReasonAndOnlyTheStopSequenceFollows) {
       if (c.kind == Recording::Kind::Read && c.tick == out.detected) m = &c.meas;
     }
     ASSERT_NE(m, nullptr);
-    EXPECT_GT(m->q[1] + m->qd[1] * kDt, model.q_max[1] - policy.joint_limit_margin - 1e-9);
+    EXPECT_GT(m->q[1] + m->qd[1] * (m->age + kDt), model.q_max[1] - policy.joint_limit_margin - 1e-9);
     EXPECT_LT(m->q[1], model.q_max[1]) << "the limit was crossed";
   } else {
     EXPECT_GE(out.detected + 1, kFaultTick) << "detected before the fault";

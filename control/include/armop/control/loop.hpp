@@ -179,7 +179,8 @@ struct SafeStopPolicy {
   Mode mode = Mode::Ramp;
   double duration = 0.0;          ///< [s] before the halt; 0: halt at once
   int max_missed_deadlines = 0;   ///< this many missed deadlines in a row stop the run; 0: never
-  double joint_limit_margin = -1.0;  ///< [rad]: stop when q + qd dt comes this close; < 0: off
+  /// [rad]: stop when q + qd (age + dt) comes this close (age: the measurement's); < 0: off
+  double joint_limit_margin = -1.0;
   bool stop_at_end = false;       ///< also halt (after the ramp/hold) at the trajectory's end
   /// This many controller steps in a row that fell back (StepStatus::Fallback: the MPC's QP was
   /// infeasible, hit its iteration limit or was rejected, and the rest of the last plan or the
