@@ -153,10 +153,20 @@ LoopStatus LoopRunner::end_program(LoopStatus status, const char* reason, bool s
   if (status == LoopStatus::Faulted && robot_.fault_reason()[0] != '\0') {
     stop_reason_ = robot_.fault_reason();
   }
-  program_ = nullptr;
-  stopping_ = false;
+  release_program();
   return status;
 }
+
+void LoopRunner::release_program() {
+  // The controllers outlive the run (a caller may step or reuse them): none keeps the clock.
+  if (program_ != nullptr) {
+    for (RunSegment& s : program_->segments) s.controller->set_step_clock(nullptr);
+  }
+  program_ = nullptr;
+  stopping_ = false;
+}
+
+LoopRunner::~LoopRunner() { release_program(); }
 
 LoopStatus LoopRunner::begin_stop(LoopStatus status, const char* reason) {
   if (status != LoopStatus::Completed) detected_tick_ = tick_ > 0 ? tick_ - 1 : 0;
@@ -205,7 +215,11 @@ LoopStatus LoopRunner::tick(Controller* idle, const std::stop_token& stop) {
   timing_.last_lateness = lateness;
   timing_.max_lateness = std::max(timing_.max_lateness, lateness);
 
-  const bool read_ok = robot_.read_state(meas_) == RobotStatus::Ok;
+  // Read into a fresh state: a backend that fills a field only sometimes (a camera's age) must
+  // not hand the next run an earlier run's value, and a failed read keeps the last good one.
+  JointState fresh;
+  const bool read_ok = robot_.read_state(fresh) == RobotStatus::Ok;
+  if (read_ok) meas_ = fresh;
   const double t_read = clock_.now();
   if (program_ == nullptr) {
     if (read_ok && idle != nullptr) {

@@ -133,6 +133,7 @@ RobotStatus SimulatedRobot::read_state(JointState& out) {
   }
   out.q = q;
   out.qd = qd;
+  out.age = 0.0;  // encoders describe the arm as it is now
   return RobotStatus::Ok;
 }
 

@@ -1,9 +1,5 @@
 #include "armop/server/hardware_run.hpp"
 
-#include <sched.h>
-#include <sys/mman.h>
-#include <sys/prctl.h>
-
 #include <atomic>
 #include <chrono>
 #include <cmath>
@@ -19,57 +15,10 @@
 #include "armop/hardware/powercube_protocol.hpp"
 #include "armop/model/error.hpp"
 #include "armop/model/kinematics.hpp"
-#include "armop/planner/trajectory_planner.hpp"
+#include "armop/server/run_session.hpp"
 
 namespace armop {
 namespace {
-
-// Keeps every row in storage sized before the run; the status thread reads the count.
-class RunSink final : public control::SampleSink {
- public:
-  explicit RunSink(std::size_t capacity) : rows_(capacity) {}
-  bool on_sample(const control::RunLogRow& row) override {
-    if (watchdog_ != nullptr) watchdog_->kick();
-    const std::size_t n = count_.load(std::memory_order_relaxed);
-    if (n >= rows_.size()) return false;
-    rows_[n] = row;
-    last_e_.store(row.e_ee, std::memory_order_relaxed);
-    count_.store(n + 1, std::memory_order_release);
-    return true;
-  }
-  std::size_t count() const { return count_.load(std::memory_order_acquire); }
-  double last_e() const { return last_e_.load(std::memory_order_relaxed); }
-  std::vector<control::RunLogRow> take() {
-    rows_.resize(count());
-    return std::move(rows_);
-  }
-  void set_watchdog(hardware::LoopWatchdog* w) { watchdog_ = w; }
-
- private:
-  std::vector<control::RunLogRow> rows_;
-  std::atomic<std::size_t> count_{0};
-  std::atomic<double> last_e_{0.0};
-  hardware::LoopWatchdog* watchdog_ = nullptr;
-};
-
-// What a real-time loop asks for, and says when it may not have it.
-std::string prepare_realtime() {
-  std::string note;
-  ::prctl(PR_SET_TIMERSLACK, 1000UL, 0UL, 0UL, 0UL);
-  sched_param param{};
-  param.sched_priority = 40;
-  if (sched_setscheduler(0, SCHED_FIFO, &param) == 0) {
-    note = "SCHED_FIFO priority 40";
-  } else {
-    note = std::string("normal scheduling (SCHED_FIFO refused: ") + std::strerror(errno) + ")";
-  }
-  if (mlockall(MCL_CURRENT | MCL_FUTURE) == 0) {
-    note += ", memory locked";
-  } else {
-    note += std::string(", memory not locked (mlockall: ") + std::strerror(errno) + ")";
-  }
-  return note;
-}
 
 const char* outcome_of(control::LoopStatus s) {
   switch (s) {
@@ -135,26 +84,26 @@ RunResult run_on_backend(const Scene& scene, const Trajectory& planned, const Ru
     throw Error(ErrorKind::InvalidRequest, "virtual_time",
                 "simulated time needs an in-process plant (sim or emulated), not " + req.backend);
   }
-  feedback_mode(req, false);  // camera feedback: armop simulate only, for now
+  validate_controller_choice(req, req.controller.value_or(scene.control.controller));
+  const control::FeedbackMode mode = feedback_mode(req, true);
+  if (mode != control::FeedbackMode::Encoder && spec.hardware()) {
+    throw Error(ErrorKind::InvalidRequest, "feedback",
+                "feedback '" + req.feedback +
+                    "' closes the loop through the synthetic camera, which renders the simulated "
+                    "plant: --backend sim (the CAN backends have no camera source yet)");
+  }
   std::vector<hardware::FaultSpec> faults = parse_faults(spec, req.faults);
-  const Trajectory traj = trajectory_for_run(scene, planned, req);
-  BuiltController main = make_controller(scene, traj, req);
-
-  RunResult result;
-  result.dt = traj.dt;
-  result.controller = main.description;
-  result.warnings = main.warnings;
-  const Vec2 q_start = traj.samples.front().q;
+  const Trajectory start = trajectory_for_run(scene, planned, req);
 
   BackendOptions options;
-  options.dt = traj.dt;
-  options.start_pose = q_start;  // the emulated arm rests where the trajectory starts
+  options.dt = start.dt;
+  options.start_pose = start.samples.front().q;  // the emulated arm rests where it starts
   options.virtual_time = req.virtual_time;
   options.faults = std::move(faults);
   BackendParts backend = make_backend(scene, spec, options);
-  Vec2 q_now = q_start;
+  Vec2 q_now = start.samples.front().q;
   if (backend.sim) {
-    control::place_at_start(*backend.sim, traj);
+    place_for_feedback(*backend.sim, start, mode);
   } else {
     hardware::PowerCubeDriver& d = backend.hw->driver();
     control::JointState js;
@@ -163,41 +112,52 @@ RunResult run_on_backend(const Scene& scene, const Trajectory& planned, const Ru
     }
     q_now = js.q;
   }
+  SessionCamera camera;
+  camera.plant = backend.sim.get();
+  camera.camera_thread = !req.virtual_time;  // wall time: the loop never renders
+  RunSession session(scene, planned, req, q_now, camera);
+
+  RunResult result;
+  result.dt = session.dt();
+  result.controller = session.controller_description();
+  result.warnings = session.warnings();
+  result.approach = session.approach();
   result.backend = backend.description;
-  control::RobotBackend* robot = backend.robot;
+  hardware::HardwareBackend* hw = backend.hw.get();
+  control::RobotBackend& robot = session.backend_over(*backend.robot);
   const control::GroundTruth* truth = backend.truth;
   control::LoopClock* clock = backend.clock;
-  hardware::HardwareBackend* hw = backend.hw.get();
-
-  control::RunProgram program;
-  constexpr double kAtStart = 2e-3;  // [rad], as the operator server decides
-  if ((q_now - q_start).cwiseAbs().maxCoeff() > kAtStart) {
-    if (!within_joint_limits(scene.robot, q_now)) {
-      throw Error(ErrorKind::Conflict, "", "the arm is outside its joint limits; it cannot approach the start");
+  // Camera feedback: the decorator is the plant the clock advances.
+  std::unique_ptr<control::LoopClock> camera_clock;
+  if (control::CameraFeedback* v = session.camera_backend()) {
+    if (req.virtual_time) {
+      camera_clock = std::make_unique<control::SimulatedClock>(*v, session.dt());
+    } else {
+      camera_clock = std::make_unique<control::WallClock>(*v, session.dt());
     }
-    planner::TimingOptions timing;
-    timing.dt = traj.dt;
-    planner::PlannedTrajectory approach = planner::plan_joint_waypoints(scene.robot, {q_now, q_start}, timing);
-    BuiltController c = make_controller(scene, approach.trajectory, req);
-    program.segments.push_back(control::RunSegment::owning(
-        control::RunPhase::Approach, std::move(approach.trajectory), std::move(c.controller)));
-    result.approach = true;
+    clock = camera_clock.get();
+    truth = v;
+    result.backend += std::string(", ") + control::to_string(mode) + " feedback through the " +
+                      session.camera_description();
   }
-  program.segments.push_back(
-      control::RunSegment::owning(control::RunPhase::Trajectory, traj, std::move(main.controller)));
-  const std::size_t total = program.total_samples();
+  const std::size_t total = session.total_samples();
 
-  if (!req.virtual_time) result.notes.push_back("loop: " + prepare_realtime());
-  RunSink sink(total + 8);
-  control::LoopRunner runner(scene.robot, *robot, truth, *clock, sink);
-  runner.set_safe_stop(scene.safe_stop.policy);
+  if (!req.virtual_time) {
+    result.notes.push_back("loop: " + prepare_realtime_thread(/*lock_memory=*/true));
+  }
+  result.log.reserve(total + 8);
+  SampleRecorder recorder(4096, /*wait_when_full=*/req.virtual_time,
+                          [&](const control::RunLogRow& row) { result.log.push_back(row); });
+  control::LoopRunner runner(scene.robot, robot, truth, *clock, recorder.sink());
+  runner.set_safe_stop(
+      session_policy(scene, req.virtual_time ? LoopKind::Simulated : LoopKind::Live));
 
   std::unique_ptr<hardware::LoopWatchdog> watchdog;
   if (hw && !req.virtual_time) {
     hardware::PowerCubeDriver* d = &hw->driver();
     watchdog = std::make_unique<hardware::LoopWatchdog>(scene.hardware.loop_watchdog,
                                                         [d] { d->watchdog_halt(); });
-    sink.set_watchdog(watchdog.get());
+    recorder.set_watchdog(watchdog.get());
   }
   // The status line, off the loop's thread.
   std::mutex m;
@@ -209,48 +169,53 @@ RunResult run_on_backend(const Scene& scene, const Trajectory& planned, const Ru
       std::unique_lock<std::mutex> lock(m);
       while (!cv.wait_for(lock, std::chrono::milliseconds(500), [&] { return done; })) {
         char line[200];
-        const std::size_t k = sink.count();
+        const std::size_t k = recorder.count();
         std::snprintf(line, sizeof line, "run %zu/%zu samples (%.1f of %.1f s), e_ee %.2f mm",
-                      k, total, static_cast<double>(k) * traj.dt,
-                      static_cast<double>(total) * traj.dt, sink.last_e() * 1e3);
+                      k, total, static_cast<double>(k) * session.dt(),
+                      static_cast<double>(total) * session.dt(), recorder.last_e() * 1e3);
         req.on_status(line);
       }
     });
   }
+  auto end_status = [&] {
+    {
+      std::lock_guard<std::mutex> lock(m);
+      done = true;
+    }
+    cv.notify_all();
+    if (status.joinable()) status.join();
+  };
   // Released last, just before the first tick: from here the arm hangs on the loop's currents
   // (thread start-up under mlockall takes milliseconds the arm would spend falling).
   if (hw) {
     if (hw->driver().release() != control::RobotStatus::Ok) {
-      {
-        std::lock_guard<std::mutex> lock(m);
-        done = true;
-      }
-      cv.notify_all();
-      if (status.joinable()) status.join();
+      end_status();
       throw Error(ErrorKind::Conflict, "backend",
                   std::string("the modules did not release: ") + hw->driver().fault_reason());
     }
   }
 
-  if (watchdog) watchdog->arm();
-  const control::LoopStatus st = runner.run(program, req.stop);
-  if (watchdog) watchdog->disarm();
-  {
-    std::lock_guard<std::mutex> lock(m);
-    done = true;
-  }
-  cv.notify_all();
-  if (status.joinable()) status.join();
+  const control::LoopStatus st = session.run(runner, req.stop, watchdog.get());
+  recorder.finish();
+  end_status();
 
   result.outcome = outcome_of(st);
   result.reason = runner.stop_reason();
   if (watchdog && watchdog->fired()) result.reason = "the loop watchdog halted the modules (the loop stalled)";
-  result.log = sink.take();
   control::RunMetrics metrics(result.log.size() + 1);
   for (const control::RunLogRow& r : result.log) {
     if (r.phase == control::RunPhase::Trajectory) metrics.add(r);
   }
   result.summary = control::finish_summary(metrics, st, result.reason.c_str());
+  if (const control::CameraFeedback* v = session.camera_backend()) {
+    const control::CameraFeedbackStats& c = v->stats();
+    char line[200];
+    std::snprintf(line, sizeof line, "camera: %llu frames measured, %llu lost%s%s",
+                  static_cast<unsigned long long>(c.frames),
+                  static_cast<unsigned long long>(c.lost), c.lost > 0 ? ": " : "",
+                  c.last_lost_reason);
+    result.notes.emplace_back(line);
+  }
   if (hw) {
     result.io = hw->driver().stats();
     for (const hardware::ModuleStatus& mod : hw->driver().modules()) {

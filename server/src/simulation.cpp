@@ -17,7 +17,7 @@
 #include "armop/control/spsc_ring.hpp"
 #include "armop/model/error.hpp"
 #include "armop/model/kinematics.hpp"
-#include "armop/server/vision_feedback.hpp"
+#include "armop/server/run_session.hpp"
 
 namespace armop {
 namespace {
@@ -96,19 +96,6 @@ class QpDumpRing final : public control::QpObserver {
 
  private:
   control::SpscRing<QpCopy> ring_;
-};
-
-// Hands samples to the writer thread; waits when the ring is full (simulated time only).
-class WaitingRingSink final : public control::SampleSink {
- public:
-  explicit WaitingRingSink(control::SpscRing<control::RunLogRow>& ring) : ring_(ring) {}
-  bool on_sample(const control::RunLogRow& row) override {
-    while (!ring_.try_push(row)) std::this_thread::yield();
-    return true;
-  }
-
- private:
-  control::SpscRing<control::RunLogRow>& ring_;
 };
 
 // Eq. 33 on the plant's true link angles (the log's truth is in encoder convention: add the
@@ -246,84 +233,62 @@ BuiltController make_controller(const Scene& scene, const Trajectory& traj,
 SimulationResult simulate(const Scene& scene, const Trajectory& planned,
                           const SimulateRequest& req) {
   validate_controller_choice(req, req.controller.value_or(scene.control.controller));
-  const control::FeedbackMode mode = feedback_mode(req, true);
-  const Trajectory traj = trajectory_for_run(scene, planned, req);
-  const double dt = traj.dt;
-  BuiltController built = make_controller(scene, traj, req);
-  SimulationResult result;
-  result.dt = dt;
-  result.controller = built.description;
-  result.warnings = built.warnings;
-  control::MpcController* mpc_ptr = built.mpc;
-  std::unique_ptr<control::Controller> controller = std::move(built.controller);
-
   control::SimulatedRobot robot(scene.robot,
                                 req.ideal_plant ? control::PlantConfig::ideal() : scene.plant);
-  if (mode == control::FeedbackMode::Encoder) {
-    control::place_at_start(robot, traj);
-  } else {
-    // The arm starts where its feedback sees the trajectory's start: the camera sees true angles.
-    robot.reset(traj.state(0), traj.samples.front().t);
-  }
+  // The arm starts at rest where its feedback sees the trajectory's start (the encoders, or the
+  // camera, which sees true angles): no approach move.
+  const Trajectory start = trajectory_for_run(scene, planned, req);
+  const control::FeedbackMode mode = feedback_mode(req, true);
+  place_for_feedback(robot, start, mode);
+  SessionCamera camera;
+  camera.plant = &robot;  // rendered in the loop's read: deterministic on simulated time
+  RunSession session(scene, planned, req, start.samples.front().q, camera);
+  const Trajectory& traj = session.trajectory();
+  SimulationResult result;
+  result.dt = session.dt();
+  result.controller = session.controller_description();
+  result.warnings = session.warnings();
   result.feedback = mode;
   result.joint_offsets = robot.config().joint_offsets;
-  // Camera feedback: the decorator is the plant the clock advances and the loop's backend.
-  std::optional<VisionFeedback> vision;
-  if (mode != control::FeedbackMode::Encoder) {
-    vision.emplace(make_vision_feedback(scene, robot, mode, dt));
-    vision->backend->restart();
-    result.camera_description = vision->description;
-  }
-  control::RunProgram program;
-  program.segments.push_back(
-      control::RunSegment::owning(control::RunPhase::Trajectory, traj, std::move(controller)));
+  result.camera_description = session.camera_description();
 
-  // The loop hands rows (and QPs) to a writer thread through rings; the writer keeps the log,
-  // the metrics and the QP dump, so nothing on the loop's thread writes or allocates.
-  control::SpscRing<control::RunLogRow> rows(1024);
-  WaitingRingSink sink(rows);
+  // The writer thread keeps the log, the metrics and the QP dump, so nothing on the loop's
+  // thread writes or allocates.
   std::unique_ptr<QpDumpRing> qp_ring;
   std::ofstream qp_out;
-  if (mpc_ptr != nullptr && req.dump_qp_path) {
+  control::MpcController* mpc = session.mpc();
+  if (mpc != nullptr && req.dump_qp_path) {
     qp_out.open(*req.dump_qp_path, std::ios::trunc);
     if (!qp_out)
       throw Error(ErrorKind::Io, "dump_qp", *req.dump_qp_path + ": cannot write the QP dump");
-    qp_ring = std::make_unique<QpDumpRing>(mpc_ptr->qp_variables(), mpc_ptr->qp_constraints(), 64);
-    mpc_ptr->set_qp_observer(qp_ring.get());
+    qp_ring = std::make_unique<QpDumpRing>(mpc->qp_variables(), mpc->qp_constraints(), 64);
+    mpc->set_qp_observer(qp_ring.get());
   }
   control::RunMetrics metrics(traj.samples.size());
   result.log.reserve(traj.samples.size());
-  std::atomic<bool> loop_done{false};
-  std::thread writer([&] {
-    control::RunLogRow row;
-    for (;;) {
-      const bool finished = loop_done.load(std::memory_order_acquire);
-      bool any = false;
-      while (rows.try_pop(row)) {
+  SampleRecorder recorder(
+      1024, /*wait_when_full=*/true,
+      [&](const control::RunLogRow& row) {
         result.log.push_back(row);
         metrics.add(row);
-        any = true;
-      }
-      if (qp_ring) any = qp_ring->drain(qp_out) || any;
-      if (finished && !any) break;
-      if (!any) std::this_thread::sleep_for(std::chrono::microseconds(200));
-    }
-  });
-  auto run_loop = [&](auto& plant, control::RobotBackend& backend,
-                      const control::GroundTruth& truth) {
-    control::SimulatedClock clock(plant, dt);
-    control::LoopRunner runner(scene.robot, backend, &truth, clock, sink);
-    const control::LoopStatus status = runner.run(program);
-    loop_done.store(true, std::memory_order_release);
-    writer.join();
+      },
+      [&] { return qp_ring && qp_ring->drain(qp_out); });
+  control::RobotBackend& backend = session.backend_over(robot);
+  auto run_loop = [&](auto& plant, const control::GroundTruth& truth) {
+    control::SimulatedClock clock(plant, result.dt);
+    control::LoopRunner runner(scene.robot, backend, &truth, clock, recorder.sink());
+    runner.set_safe_stop(session_policy(scene, LoopKind::Simulated));
+    const control::LoopStatus status = session.run(runner);
+    recorder.finish();
     result.summary = control::finish_summary(metrics, status, runner.stop_reason());
   };
-  if (vision) {
-    run_loop(*vision->backend, *vision->backend, *vision->backend);
-    result.camera = vision->backend->stats();
+  if (control::CameraFeedback* vision = session.camera_backend()) {
+    run_loop(*vision, *vision);
+    result.camera = vision->stats();
   } else {
-    run_loop(robot, robot, robot);
+    run_loop(robot, robot);
   }
+  if (mpc != nullptr) mpc->set_qp_observer(nullptr);
   link_tool_error(scene.robot, result);
   if (qp_ring) {
     qp_out.flush();

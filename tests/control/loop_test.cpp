@@ -208,6 +208,96 @@ TEST(LoopRunner, RunningAProgramAllocatesNothing) {
   EXPECT_EQ(counter.allocations(), 0u);
 }
 
+// A controller that reports what its lent clock says (0: no clock lent).
+class ClockProbe final : public Controller {
+ public:
+  const char* name() const override { return "clock probe"; }
+  void reset() override {}
+  StepStatus step(const JointState&, ControlTick& out) override {
+    out.u.setZero();
+    out.t_estimate = clock_now();
+    return StepStatus::Ok;
+  }
+};
+
+// armop-bench's MPC step segfaulted: the runner lent its clock to the controllers and never took
+// it back, so a step after the run called through a clock that no longer existed.
+TEST(LoopRunner, AControllerSteppedAfterItsRunEndedHasNoClockOfTheRun) {
+  Fixture f;
+  ClockProbe probe;
+  RunProgram prog;
+  prog.segments.push_back(RunSegment::lending(RunPhase::Trajectory, f.main, probe));
+  {
+    auto clock = std::make_unique<SimulatedClock>(f.robot, 0.02);  // freed after the run
+    Rows sink(prog.total_samples());
+    LoopRunner runner(f.p, f.robot, &f.robot, *clock, sink);
+    ASSERT_EQ(runner.run(prog), LoopStatus::Completed);
+    EXPECT_GT(sink.rows.back().t_estimate, 0.0);  // lent during the run
+  }
+  ControlTick tick;
+  ASSERT_EQ(probe.step(JointState{}, tick), StepStatus::Ok);
+  EXPECT_EQ(tick.t_estimate, 0.0);
+  // A runner that ends with the program still active (a stop between ticks) lets it go too.
+  {
+    auto clock = std::make_unique<SimulatedClock>(f.robot, 0.02);
+    Rows sink(prog.total_samples());
+    LoopRunner runner(f.p, f.robot, &f.robot, *clock, sink);
+    runner.begin(prog);
+    ASSERT_EQ(runner.tick(nullptr, {}), LoopStatus::Running);
+  }
+  ASSERT_EQ(probe.step(JointState{}, tick), StepStatus::Ok);
+  EXPECT_EQ(tick.t_estimate, 0.0);
+}
+
+// A backend reading either like a camera (a frame 60 ms old) or like an encoder that fills only
+// the time and the angles (as the simulated plant and the PowerCube driver did).
+class AgeSwitch final : public RobotBackend {
+ public:
+  explicit AgeSwitch(SimulatedRobot& plant) : plant_(plant) {}
+  bool camera = false;
+  RobotStatus read_state(JointState& out) override {
+    JointState s;
+    const RobotStatus st = plant_.read_state(s);
+    out.t = s.t;
+    out.q = s.q;
+    out.qd = s.qd;
+    if (camera) out.age = 0.06;
+    return st;
+  }
+  RobotStatus apply_currents(const Vec2& u) override { return plant_.apply_currents(u); }
+  void safe_stop() override { plant_.safe_stop(); }
+  RobotStatus release() override { return plant_.release(); }
+
+ private:
+  SimulatedRobot& plant_;
+};
+
+// The browser found it: after a vision run on armop serve, every encoder run went unstable. The
+// runner kept the camera frame's age in its measurement, and encoder readings never wrote it.
+TEST(LoopRunner, AReadingWithoutAnAgeCarriesNoneOverFromAnEarlierCameraRun) {
+  // The same two runs on one runner each, the first through the camera or not.
+  auto second_run = [](Fixture& f, bool camera_first) {
+    AgeSwitch backend(f.robot);
+    LoopRunner runner = f.runner(&backend);
+    backend.camera = camera_first;
+    EXPECT_EQ(runner.run(f.prog), LoopStatus::Completed);
+    EXPECT_EQ(runner.last_measurement().age, camera_first ? 0.06 : 0.0);
+    backend.camera = false;
+    place_at_start(f.robot, f.approach);
+    f.sink.rows.clear();
+    EXPECT_EQ(runner.run(f.prog), LoopStatus::Completed);
+    EXPECT_EQ(runner.last_measurement().age, 0.0);
+  };
+  Fixture fresh, used;
+  second_run(fresh, false);
+  second_run(used, true);
+  ASSERT_EQ(used.sink.rows.size(), fresh.sink.rows.size());
+  for (std::size_t i = 0; i < used.sink.rows.size(); ++i) {
+    ASSERT_EQ(used.sink.rows[i].u, fresh.sink.rows[i].u) << "sample " << i;
+    ASSERT_EQ(used.sink.rows[i].q, fresh.sink.rows[i].q) << "sample " << i;
+  }
+}
+
 // The wall clock wakes at absolute due times: the ticks' lateness is measured, never negative, and
 // the plant attached to it has been integrated up to the last wake-up.
 TEST(WallClock, WakesAtAbsoluteDueTimesAndIntegratesThePlantToThem) {

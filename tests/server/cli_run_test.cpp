@@ -130,6 +130,31 @@ TEST_F(CliRun, Scenario2ThroughTheEmulatedModulesMatchesTheInProcessSimulation) 
   EXPECT_LT(max_tool_distance(lf, ld), 2e-3);
 }
 
+// armop simulate and armop run share one run session: on the simulated plant and simulated time
+// their logs agree sample for sample (all but the CPU's step and phase times), with the encoders
+// and with the camera closing the loop.
+TEST_F(CliRun, RunOnTheSimulatedClockGivesTheSamplesOfSimulateForEveryFeedback) {
+  for (const std::string feedback : {"encoder", "vision"}) {
+    SCOPED_TRACE(feedback);
+    const std::string run = (dir / ("run-" + feedback + ".csv")).string();
+    const std::string sim = (dir / ("sim-" + feedback + ".csv")).string();
+    const CliResult r = run_armop("run --traj " + traj + " --backend sim --virtual-time --feedback " +
+                                      feedback + " --out " + run,
+                                  dir);
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    const CliResult s = run_armop("simulate --traj " + traj + " --feedback " + feedback + " --out " + sim, dir);
+    ASSERT_EQ(s.exit_code, 0) << s.err;
+    const Log lr = read_log(run), ls = read_log(sim);
+    ASSERT_EQ(lr.header, ls.header);
+    ASSERT_EQ(lr.rows.size(), ls.rows.size());
+    for (const char* c : {"t", "q1", "q2", "qd1", "qd2", "u1", "u2", "q1_true", "q2_true", "e_ee"}) {
+      for (std::size_t i = 0; i < lr.rows.size(); ++i) {
+        ASSERT_EQ(lr.col(i, c), ls.col(i, c)) << c << " at row " << i;
+      }
+    }
+  }
+}
+
 TEST_F(CliRun, AnInjectedFaultEndsTheRunWithItsNameAndTheLogUpToIt) {
   const std::string out = (dir / "log.csv").string();
   const CliResult r = run_armop("run --traj " + traj +

@@ -244,6 +244,7 @@ control::RobotStatus PowerCubeDriver::read_state(control::JointState& out) {
   ++stats_.cycles;
   if (!collect("reading the state")) return control::RobotStatus::Fault;
   out.t = t0;
+  out.age = 0.0;  // the modules' encoders, read now
   for (int i = 0; i < n_expect_; ++i) {
     const Expect& e = expect_[static_cast<std::size_t>(i)];
     ModuleStatus& m = modules_[static_cast<std::size_t>(e.joint)];

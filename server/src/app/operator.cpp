@@ -8,6 +8,7 @@
 //  * callers (HTTP handlers): prepare runs (trajectory, controllers; allocation happens here) and
 //    hand them to the loop through a single-slot mailbox; read the snapshot; query the store.
 #include "armop/server/operator.hpp"
+#include "armop/server/run_session.hpp"
 
 #include <pthread.h>
 #include <sched.h>
@@ -281,7 +282,8 @@ class StateSnapshot {
 // A run handed to the loop: everything it executes plus its stop source. Built by a caller.
 struct ActiveRun {
   std::string id, plan_id;
-  control::RunProgram program;
+  /// What the loop executes (program, controllers, camera feedback), prepared off the loop.
+  std::unique_ptr<RunSession> session;
   std::stop_source stop;
   std::size_t total_samples = 0;
   double duration = 0.0;  // of the whole program [s]
@@ -292,12 +294,6 @@ struct ActiveRun {
   /// nor allocates), read by the writer.
   std::atomic<std::int64_t> loop_start_ns{0};
   json settings;
-  /// Camera feedback (vision, fused): the synthetic camera and tracker behind the loop's backend
-  /// for this run. The loop switches to it at the start and back to the encoders before it
-  /// reports the end; afterwards the writer reads its statistics.
-  std::unique_ptr<control::JointCamera> camera;
-  std::unique_ptr<control::CameraFeedback> vision;
-  std::string camera_description;
   /// Why its samples could not be stored (the writer's; "" while they are): the writer then asks
   /// the loop for a safe stop, since a run whose log cannot be kept must not go on.
   std::string storage_error;
@@ -532,9 +528,6 @@ struct Operator::Impl {
     return static_cast<Mode>(static_cast<int>(snapshot.read()[StateSnapshot::MODE]));
   }
   std::unique_ptr<ActiveRun> prepare_run(const json& request);
-  void check_camera_feedback(const std::string& feedback) const;  // throws when not possible
-  // Builds the run's camera feedback (allocates: off the loop).
-  void attach_camera_feedback(ActiveRun& run, const std::string& feedback, double dt) const;
   control::RunMetrics metrics{1 << 16};  // writer thread
   // Live tool error of the active run (writer writes, status readers read).
   std::atomic<double> max_e_live{0.0}, last_e_live{0.0};
@@ -670,9 +663,7 @@ Operator::Impl::Impl(const OperatorOptions& opts)
   // Every backend stops as the scene's safe_stop: says (streaks, a joint limit ahead, the ramp or
   // hold before the halt), so that a stop looks in simulation as it does on the arm. What follows
   // a completed trajectory is the server's idle policy (server.idle: hold or brake), not a halt.
-  control::SafeStopPolicy policy = scene.safe_stop.policy;
-  policy.stop_at_end = false;
-  runner.set_safe_stop(policy);
+  runner.set_safe_stop(session_policy(scene, LoopKind::Server));
   const Vec2 q0 = start_pose(scene);
   if (backend.sim) {
     // The simulated arm starts at rest in its rest pose, held there.
@@ -808,26 +799,10 @@ void Operator::Impl::post_end(const RunEnd& end) {
   while (!ends.try_push(end)) std::this_thread::yield();
 }
 
-namespace {
-
-// The loop thread asks for what a real-time loop needs, and runs without it where the process may
-// not have it: SCHED_FIFO (above every normal thread, below the kernel's own real-time threads),
-// and a 1 us timer slack instead of the default 50 us, which otherwise delays every wake-up.
-std::string prepare_realtime_thread() {
-  ::prctl(PR_SET_TIMERSLACK, 1000UL, 0UL, 0UL, 0UL);
-  sched_param param{};
-  param.sched_priority = 40;
-  const int err = pthread_setschedparam(pthread_self(), SCHED_FIFO, &param);
-  return err == 0
-             ? "SCHED_FIFO priority 40"
-             : std::string("normal scheduling (SCHED_FIFO refused: ") + std::strerror(err) + ")";
-}
-
-}  // namespace
-
 void Operator::Impl::loop_main() {
   {
-    const std::string sched = prepare_realtime_thread();
+    // Memory is locked once for the process (armop serve), not per thread.
+    const std::string sched = prepare_realtime_thread(/*lock_memory=*/false);
     std::lock_guard<std::mutex> lock(runs_mutex);
     loop_scheduling = sched;
   }
@@ -849,9 +824,12 @@ void Operator::Impl::loop_main() {
         } else {
           run = next;
           token = run->stop.get_token();
-          if (feedback_switch) feedback_switch->use(run->vision.get());
+          // Camera feedback (vision, fused): the loop switches to the session's camera decorator
+          // at the start and back to the encoders before it reports the end; afterwards the
+          // writer reads its statistics.
+          if (feedback_switch) feedback_switch->use(run->session->camera_backend());
           if (run->dt != clock.period()) runner.retime(run->dt);
-          runner.begin(run->program);
+          runner.begin(run->session->program());
         }
       }
       if (ModuleCommand* c = module_request.exchange(nullptr, std::memory_order_acq_rel)) {
@@ -1035,7 +1013,9 @@ void Operator::Impl::record_end(const RunEnd& end, std::vector<RunLogRow>& rows)
              outcome + " safely" + (reason.empty() ? "" : " (" + reason + ")");
   }
   json metrics = metrics_json(summary);
-  if (end.run->vision) metrics["camera"] = camera_stats_json(end.run->vision->stats());
+  if (const control::CameraFeedback* v = end.run->session->camera_backend()) {
+    metrics["camera"] = camera_stats_json(v->stats());
+  }
   if (end.status != control::LoopStatus::Completed) {
     metrics["stop_sequence"] = stop_sequence_json(*end.run);
   }
@@ -1406,26 +1386,6 @@ void Operator::Impl::run_plan(const PlanJob& job) {
 
 // --- runs ----------------------------------------------------------------------------------------
 
-void Operator::Impl::check_camera_feedback(const std::string& feedback) const {
-  // The loop closes through pixels on the simulated plant only: the synthetic camera renders the
-  // plant's true state at each exposure, which the loop publishes to the run's camera thread
-  // (control::CameraFeedback with camera_thread).
-  if (!backend.sim) {
-    bad_field("feedback", "feedback '" + feedback + "' needs the simulated backend (armop serve "
-                          "--backend sim); this server drives the " + backend.description);
-  }
-}
-
-void Operator::Impl::attach_camera_feedback(ActiveRun& run, const std::string& feedback,
-                                            double dt) const {
-  VisionFeedback v =
-      make_vision_feedback(scene, *backend.sim, *control::parse_feedback_mode(feedback), dt,
-                           /*camera_thread=*/true);  // the loop never renders
-  run.camera = std::move(v.camera);
-  run.vision = std::move(v.backend);
-  run.camera_description = std::move(v.description);
-}
-
 std::unique_ptr<ActiveRun> Operator::Impl::prepare_run(const json& j) {
   only_keys(j, {"plan_id", "controller", "prediction", "feedback", "dt", "horizon"});
   const auto plan_id = string_field(j, "plan_id");
@@ -1461,7 +1421,6 @@ std::unique_ptr<ActiveRun> Operator::Impl::prepare_run(const json& j) {
     }
     feedback = *f;
   }
-  if (feedback != "encoder") check_camera_feedback(feedback);
   choice.feedback = feedback;  // the controller's estimator takes the camera's noise
   if (auto dt = number_field(j, "dt")) {
     if (!(*dt > 0)) bad_field("dt", "dt must be > 0 s");
@@ -1489,45 +1448,31 @@ std::unique_ptr<ActiveRun> Operator::Impl::prepare_run(const json& j) {
     throw Error(ErrorKind::Io, "plan_id",
                 std::string("the stored plan is unreadable: ") + e.what());
   }
-  Trajectory traj = trajectory_for_run(scene, planned, choice);
-  run->dt = traj.dt;
-
   // Where the arm is now decides whether an approach move comes first. The arm holds still
   // between runs, so the state read here is where the run will start.
   const StateSnapshot::Values v = snapshot.read();
   const Vec2 q_now(v[StateSnapshot::Q1], v[StateSnapshot::Q2]);
-  const Vec2 q_start = traj.samples.front().q;
-  constexpr double kAtStart = 2e-3;  // [rad]: within this the trajectory starts where the arm is
-  if ((q_now - q_start).cwiseAbs().maxCoeff() > kAtStart) {
-    if (!within_joint_limits(scene.robot, q_now)) {
-      throw Error(ErrorKind::Conflict, "",
-                  "the arm is outside its joint limits; it cannot approach the plan's start");
-    }
-    planner::TimingOptions timing;
-    timing.dt = traj.dt;
-    planner::PlannedTrajectory approach =
-        planner::plan_joint_waypoints(scene.robot, {q_now, q_start}, timing);
-    BuiltController c = make_controller(scene, approach.trajectory, choice);
-    run->program.segments.push_back(control::RunSegment::owning(
-        control::RunPhase::Approach, std::move(approach.trajectory), std::move(c.controller)));
-  }
-  BuiltController main = make_controller(scene, traj, choice);
-  if (feedback != "encoder") {
-    // Built here, off the loop: the camera's images and rings are allocated now.
-    attach_camera_feedback(*run, feedback, traj.dt);
-  }
-  run->settings = json{{"controller", main.description},
+  // The loop closes through pixels on the simulated plant only: the synthetic camera renders the
+  // plant's true state at each exposure, which the loop publishes to the run's camera thread.
+  SessionCamera camera;
+  camera.plant = backend.sim.get();
+  camera.camera_thread = true;  // the loop never renders
+  camera.unavailable = "feedback '" + feedback +
+                       "' needs the simulated backend (armop serve --backend sim); this server "
+                       "drives the " + backend.description;
+  run->session = std::make_unique<RunSession>(scene, planned, choice, q_now, camera);
+  const RunSession& session = *run->session;
+  run->dt = session.dt();
+  run->settings = json{{"controller", session.controller_description()},
                        {"kind", kind},
-                       {"dt", traj.dt},
+                       {"dt", session.dt()},
                        {"feedback", feedback},
-                       {"approach", !run->program.segments.empty()}};
+                       {"approach", session.approach()}};
   if (choice.prediction) run->settings["prediction"] = control::to_string(*choice.prediction);
   if (choice.horizon) run->settings["horizon"] = *choice.horizon;
-  if (!main.warnings.empty()) run->settings["warnings"] = main.warnings;
-  if (run->vision) run->settings["camera"] = run->camera_description;
-  run->program.segments.push_back(control::RunSegment::owning(
-      control::RunPhase::Trajectory, std::move(traj), std::move(main.controller)));
-  run->total_samples = run->program.total_samples();
+  if (!session.warnings().empty()) run->settings["warnings"] = session.warnings();
+  if (session.camera_backend()) run->settings["camera"] = session.camera_description();
+  run->total_samples = session.total_samples();
   run->duration = static_cast<double>(run->total_samples) * run->dt;
   // Room for the stop sequence's currents (the loop allocates nothing): the policy's ticks.
   const double stop_duration = scene.safe_stop.policy.duration;
@@ -1554,7 +1499,8 @@ json Operator::Impl::status_doc() const {
     std::lock_guard<std::mutex> lock(runs_mutex);
     reason = last_stop_reason;
     double acquisition = 0.0, processing = 0.0;
-    if (current && current->camera && current->camera->frame_times(acquisition, processing)) {
+    const control::JointCamera* cam = current ? current->session->camera() : nullptr;
+    if (cam != nullptr && cam->frame_times(acquisition, processing)) {
       run_camera.emplace(acquisition, processing);
     }
     if (current) {

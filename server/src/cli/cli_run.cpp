@@ -21,7 +21,7 @@ namespace {
 
 struct RunArgs {
   std::string scene = default_scene_path();
-  std::string traj, backend = "sim", controller, out;
+  std::string traj, backend = "sim", controller, feedback = "encoder", out;
   double dt = 0.0;
   int horizon = 0;
   bool virtual_time = false;
@@ -31,13 +31,15 @@ struct RunArgs {
 const FlagNames kRunFlags = {{"scene", "--scene"},     {"trajectory", "--traj"},
                              {"backend", "--backend"}, {"controller", "--controller"},
                              {"dt", "--dt"},           {"horizon", "--horizon"},
-                             {"fault", "--fault"},     {"virtual_time", "--virtual-time"}};
+                             {"fault", "--fault"},     {"virtual_time", "--virtual-time"},
+                             {"feedback", "--feedback"}};
 
 int run_run(const RunArgs& a) {
   RunRequest req;
   if (!a.controller.empty()) req.controller = a.controller;
   if (a.dt > 0.0) req.dt = a.dt;
   if (a.horizon > 0) req.horizon = a.horizon;
+  req.feedback = a.feedback;
   req.backend = a.backend;
   req.virtual_time = a.virtual_time;
   req.faults = a.faults;
@@ -102,6 +104,11 @@ void register_run(CLI::App& app, CommandList& commands) {
   sub->add_option("--dt", a->dt, "Controller period [s], a multiple of the trajectory's")
       ->check(CLI::PositiveNumber);
   sub->add_option("--horizon", a->horizon, "MPC horizon N")->check(CLI::Range(1, 200));
+  sub->add_option("--feedback", a->feedback,
+                  "encoder | vision | fused (the camera modes: the synthetic camera renders the "
+                  "simulated plant, --backend sim)")
+      ->check(CLI::IsMember({"encoder", "vision", "fused"}))
+      ->capture_default_str();
   sub->add_flag("--virtual-time", a->virtual_time,
                 "sim and emulated: simulated time, as fast as the CPU allows");
   sub->add_option("--fault", a->faults,

@@ -194,9 +194,14 @@ class LoopRunner {
   /// References must outlive the runner.
   LoopRunner(const RobotParams& model, RobotBackend& robot, const GroundTruth* truth,
              LoopClock& clock, SampleSink& sink);
+  /// A program still active is let go: its controllers no longer point at this runner's clock.
+  ~LoopRunner();
+  LoopRunner(const LoopRunner&) = delete;
+  LoopRunner& operator=(const LoopRunner&) = delete;
 
   /// Starts executing `program` at the next tick (not owned; it must live until the run ends).
-  /// Resets its controllers and lends them the clock. Allocation-free.
+  /// Resets its controllers and lends them the clock until the run ends (then they have none
+  /// again). Allocation-free.
   void begin(RunProgram& program);
   bool active() const { return program_ != nullptr; }
   /// The last measurement (for hold and status).
@@ -237,6 +242,8 @@ class LoopRunner {
   // Ends now (duration 0) or starts the ramp/hold of the policy.
   LoopStatus begin_stop(LoopStatus status, const char* reason);
   LoopStatus stop_tick(bool read_ok);
+  // The program's end: its controllers give the lent clock back, nothing points into it.
+  void release_program();
 
   RobotParams model_;
   RobotBackend& robot_;

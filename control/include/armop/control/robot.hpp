@@ -28,7 +28,9 @@ const char* to_string(RobotStatus s);
 class RobotBackend {
  public:
   virtual ~RobotBackend() = default;
-  /// Latest measurement. Allocation-free.
+  /// Latest measurement: on Ok every field of `out` is written (age too: 0 for encoders), so
+  /// that nothing of an earlier reading, a camera frame's age say, survives into this one.
+  /// Allocation-free.
   [[nodiscard]] virtual RobotStatus read_state(JointState& out) = 0;
   /// Commands motor currents [A]; held (zero-order hold) until the next call. Allocation-free.
   [[nodiscard]] virtual RobotStatus apply_currents(const Vec2& u) = 0;

@@ -45,6 +45,9 @@ Trajectory trajectory_for_run(const Scene& scene, const Trajectory& planned,
 /// The choice's feedback mode; throws InvalidRequest for an unknown one, and for a camera mode
 /// (vision, fused) unless the run has a camera (`camera`: armop simulate's synthetic one).
 control::FeedbackMode feedback_mode(const ControllerChoice& choice, bool camera);
+/// Throws InvalidRequest (field named) for an unknown controller `kind` or MPC-only settings
+/// asked of another controller.
+void validate_controller_choice(const ControllerChoice& choice, const std::string& kind);
 /// Builds the chosen controller for `traj` (already at its period). Does not check the feedback
 /// mode: that is the runner's (feedback_mode()).
 BuiltController make_controller(const Scene& scene, const Trajectory& traj,
