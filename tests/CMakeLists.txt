@@ -1,5 +1,15 @@
 include(GoogleTest)
 
+# Test tiers, as ctest labels (ctest -L unit|integration|browser; the test presets use them):
+#  - unit: in-process tests that start neither the armop executable nor a server, so a change to
+#    the model, planner, control, vision or hardware libraries can be checked in minutes;
+#  - integration: the tests that run the real `armop` (ARMOP_EXE: the CLI tests, `armop serve`
+#    behind the HTTP tests, the fault matrix) or run the operator core's live runs in process;
+#  - browser: web_e2e, chromium through playwright.
+# The label goes to a whole executable, so a file with one test that runs armop is integration.
+# The server files that are, by name or by this list:
+set(ARMOP_INTEGRATION_TESTS server_fault_matrix_test server_operator_test server_sweep_test)
+
 # One executable per test file: tests/<module>/<name>_test.cpp -> <module>_<name>_test.
 function(armop_add_tests module)
   file(GLOB test_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${module}/*_test.cpp)
@@ -12,7 +22,19 @@ function(armop_add_tests module)
     target_compile_definitions(${target} PRIVATE
       ARMOP_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
       ARMOP_BINARY_DIR="${PROJECT_BINARY_DIR}")
-    gtest_discover_tests(${target} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+    set(label unit)
+    if(target MATCHES "^server_(cli|http)_" OR target IN_LIST ARMOP_INTEGRATION_TESTS)
+      set(label integration)
+    else()
+      # A unit label is a promise that the file starts no process: hold new tests to it rather
+      # than let `ctest -L unit` grow slow and flaky unnoticed.
+      file(READ ${src} text)
+      if(text MATCHES "run_armop\\(|ServeProcess")
+        message(FATAL_ERROR "${src} runs the armop executable: name it cli_*/http_*_test.cpp or "
+                            "add ${target} to ARMOP_INTEGRATION_TESTS in ${CMAKE_CURRENT_LIST_FILE}")
+      endif()
+    endif()
+    gtest_discover_tests(${target} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 LABELS ${label})
   endforeach()
 endfunction()
 
@@ -64,6 +86,7 @@ endif()
 # --- end fuzz ---
 
 add_test(NAME layering_check COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/layering_check.sh ${PROJECT_SOURCE_DIR})
+set_tests_properties(layering_check PROPERTIES LABELS unit)
 
 if(ARMOP_BUILD_BENCH)
   add_subdirectory(bench)
@@ -82,7 +105,8 @@ add_test(NAME web_e2e
 set_tests_properties(web_e2e PROPERTIES
   ENVIRONMENT "ARMOP_EXE=$<TARGET_FILE:armop>"
   TIMEOUT 300
-  RUN_SERIAL TRUE)
+  RUN_SERIAL TRUE
+  LABELS browser)
 # --- end web_e2e ---
 
 # --- mcap_read_back (run log MCAP read by @mcap/core against the CSV; owner: mcap) ---
@@ -90,11 +114,11 @@ set_tests_properties(web_e2e PROPERTIES
 # Fails, never skips, when node or web/node_modules are missing: install.sh installs both.
 add_test(NAME mcap_read_back
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/web/mcap_read_back.sh $<TARGET_FILE:armop> ${PROJECT_SOURCE_DIR})
-set_tests_properties(mcap_read_back PROPERTIES TIMEOUT 300)
+set_tests_properties(mcap_read_back PROPERTIES TIMEOUT 300 LABELS integration)
 # The same check on what armop serve serves: a run's log.mcap and log.csv downloads.
 add_test(NAME mcap_server_read_back
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/web/mcap_server_read_back.sh $<TARGET_FILE:armop> ${PROJECT_SOURCE_DIR})
-set_tests_properties(mcap_server_read_back PROPERTIES TIMEOUT 300)
+set_tests_properties(mcap_server_read_back PROPERTIES TIMEOUT 300 LABELS integration)
 # --- end mcap_read_back ---
 # --- server_fault_matrix_test (owner: faults) ---
 # The fault matrix's server rows (kill -9, disk full) talk to `armop serve` through httplib.

@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
-# Builds the suite under sanitizers, each in its own build directory, and runs it with ctest. The
-# README's test command (and so .ci/run) runs `tests/sanitize.sh all` after the ordinary suite.
+# Builds the suite under sanitizers, each in its own build directory, and runs it with ctest.
+# .ci/run runs `tests/sanitize.sh all` after README command 2 (the ordinary suite); the README
+# documents it as the stage CI adds. CMakePresets.json's asan and tsan presets repeat the flags
+# and TSAN_TARGETS below, for IDEs: change both together.
 #
 #   tests/sanitize.sh [asan|tsan|all (default)]
 #

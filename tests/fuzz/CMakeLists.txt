@@ -28,7 +28,8 @@ foreach(entry IN LISTS ARMOP_FUZZ_TARGETS)
     add_test(NAME ${target}
       COMMAND ${target} ${CMAKE_CURRENT_SOURCE_DIR}/corpus/${name}
                         ${CMAKE_CURRENT_SOURCE_DIR}/regressions/${name})
-    set_tests_properties(${target} PROPERTIES TIMEOUT 300)
+    # In-process and quick: part of the unit tier; `fuzz` selects the replays alone.
+    set_tests_properties(${target} PROPERTIES TIMEOUT 300 LABELS "unit;fuzz")
   endif()
   target_link_libraries(${target} PRIVATE ${lib} armop_warnings)
   target_compile_definitions(${target} PRIVATE ARMOP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
