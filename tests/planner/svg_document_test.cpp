@@ -2,7 +2,6 @@
 // path selection, and malformed input.
 #include <gtest/gtest.h>
 
-#include <chrono>
 #include <filesystem>
 #include <fstream>
 #include <numbers>
@@ -370,9 +369,10 @@ TEST(SvgDocument, PathDataErrorsAreVisibleAndRejected) {
   EXPECT_EQ(odd.paths[0].subpaths.at(0).segments.size(), 1u);
 }
 
-// Independent check: a drawing with a multi-megabyte embedded base64 template parses fast and the
-// template is ignored.
-TEST(SvgDocument, LargeEmbeddedImageIsFast) {
+// Independent check: a drawing with a multi-megabyte embedded base64 template parses and the
+// template is ignored. Its parse time is armop-bench's BM_SvgLargeEmbeddedImage: a wall-time bound
+// here would fail on a loaded machine, not on a slow parser.
+TEST(SvgDocument, LargeEmbeddedImageIsIgnored) {
   std::string image = "<image width='100' height='100' xlink:href='data:image/png;base64,";
   const std::string alphabet = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
   image.reserve(image.size() + 8'000'000);
@@ -385,18 +385,14 @@ TEST(SvgDocument, LargeEmbeddedImageIsFast) {
       svg("xmlns:xlink='http://www.w3.org/1999/xlink' width='100mm' "
           "height='100mm' viewBox='0 0 100 100'",
           "<g inkscape:groupmode='layer'>" + image + "</g><path id='p' d='M 10 10 h 5'/>");
-  const auto t0 = std::chrono::steady_clock::now();
   const auto segs = import_svg_path(doc);
-  const double seconds =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   ASSERT_EQ(segs.size(), 1u);
   expect_point(end_point(segs[0]), {0.015, -0.010});
-  EXPECT_LT(seconds, 2.0);
 }
 
-// Independent check: malformed documents give SvgError, quickly, never a crash.
+// Independent check: malformed documents give SvgError, never a crash (how fast:
+// armop-bench's BM_SvgMalformedDocuments).
 TEST(SvgDocument, MalformedDocumentsThrow) {
-  const auto t0 = std::chrono::steady_clock::now();
   for (const std::string& bad :
        {std::string(""), std::string("not xml"), std::string("<svg><path d='M 0 0'/>"),
         std::string("<html/>"), std::string("<svg><g></svg>"), std::string("\0\0\0", 3),
@@ -414,9 +410,6 @@ TEST(SvgDocument, MalformedDocumentsThrow) {
           "height='1'/><line id='d' x1='1' x2='2' y2='--1'/><polygon id='e' points='1,2,'/>"));
   ASSERT_EQ(junk.paths.size(), 5u);
   for (const DrawnPath& p : junk.paths) EXPECT_TRUE(p.error) << p.id;
-  const double seconds =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  EXPECT_LT(seconds, 3.0);
 }
 
 // Independent check: template content (armop:role="template" in kArmopNamespace) is no candidate,

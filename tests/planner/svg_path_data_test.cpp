@@ -1,7 +1,6 @@
 // Path-data parser (SVG 1.1 8.3) against hand-computed geometry, and its error processing (F.2).
 #include <gtest/gtest.h>
 
-#include <chrono>
 #include <string>
 
 #include "armop/planner/svg.hpp"
@@ -244,19 +243,18 @@ TEST(SvgPathData, OverflowingRelativeCoordinatesAreAnError) {
   EXPECT_TRUE(p.subpaths[0].start.allFinite());
 }
 
-// Independent check: a million repeated coordinates parse iteratively, in linear time.
-TEST(SvgPathData, MillionRepeatedCoordinatesAreFast) {
+// Independent check: a million repeated coordinates parse (a parser that recursed per coordinate
+// would overflow the stack) into a million segments. How the time grows is armop-bench's
+// BM_SvgRepeatedCoordinates, over 10^4 to 10^6 coordinates: a wall-time bound here would fail on a
+// loaded machine, not on a slow parser.
+TEST(SvgPathData, MillionRepeatedCoordinatesParse) {
   std::string d = "M 0 0 l";
   d.reserve(8'000'000);
   for (int i = 0; i < 1'000'000; ++i) d += " 1,0";
-  const auto t0 = std::chrono::steady_clock::now();
   const PathData p = parse_path_data(d);
-  const double seconds =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   EXPECT_FALSE(p.error);
   ASSERT_EQ(p.subpaths.at(0).segments.size(), 1'000'000u);
   expect_point(end_point(p.subpaths[0].segments.back()), 1e6, 0);
-  EXPECT_LT(seconds, 5.0);  // ~1 s on a loaded shared VM, most of it first-touch page faults
   // A million bare numbers after an error-free start, then garbage: error found at the end.
   std::string bad = d + " #";
   const PathData q = parse_path_data(bad);
