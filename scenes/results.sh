@@ -25,10 +25,12 @@ run() {  # run <label> <scene> <traj> <flags...>
   local label=$1 sc=$2 traj=$3; shift 3
   local out
   if out=$("$armop" simulate --scene "$sc" --traj "$traj" "$@" --out "$work/log.csv" 2>&1); then :; fi
-  local err u
+  local err u stop
   err=$(echo "$out" | sed -n 's/.*max \([0-9.]*\) mm, RMS \([0-9.]*\) mm.*/\1 \/ \2/p' | head -1)
   u=$(echo "$out" | sed -n 's/.*max |u| \([0-9.]*\) A, constrained steps \([0-9]*\).*/\1 (\2 constrained)/p')
-  printf '| %s | %s | %s |\n' "$label" "${err:-failed}" "${u:-}"
+  # A run the scene's safe_stop: ended (as on the arm): its error up to the stop, and why.
+  stop=$(echo "$out" | sed -n 's/.* \([0-9]*\) steps, STOPPED: \(.*\)$/, stopped after \1 steps: \2/p' | head -1)
+  printf '| %s | %s%s | %s |\n' "$label" "${err:-failed}" "$stop" "${u:-}"
 }
 
 # armop's default until issue 8 (stage terminal weight, disturbance through the increments, the

@@ -192,8 +192,10 @@ void copy_text(char (&to)[96], const char* from) {
 }  // namespace
 
 CameraFeedback::CameraFeedback(SimulatedRobot& robot, JointCamera& camera,
-                               const CameraFeedbackConfig& cfg)
+                               const CameraFeedbackConfig& cfg, const CameraEncoders& encoders)
     : robot_(robot),
+      encoders_backend_(encoders.backend != nullptr ? *encoders.backend : robot),
+      encoder_time_offset_(encoders.backend != nullptr ? encoders.time_offset : 0.0),
       camera_(camera),
       cfg_(cfg),
       truth_(truth_capacity(cfg)),
@@ -406,8 +408,9 @@ bool CameraFeedback::take_camera_thread_shots(double t_now, bool& lost) {
 RobotStatus CameraFeedback::read_state(JointState& out) {
   reader_thread_.store(std::this_thread::get_id(), std::memory_order_relaxed);
   JointState enc;
-  const RobotStatus s = robot_.read_state(enc);
+  const RobotStatus s = encoders_backend_.read_state(enc);
   if (s != RobotStatus::Ok) return s;
+  enc.t -= encoder_time_offset_;  // on the plant's (the frames') clock
   encoders_.push(enc);
   bool lost = false;
   bool waiting = false;  // camera thread: no measurement yet since the run began
@@ -498,14 +501,14 @@ RobotStatus CameraFeedback::read_state(JointState& out) {
 }
 
 RobotStatus CameraFeedback::apply_currents(const Vec2& u) {
-  const RobotStatus s = robot_.apply_currents(u);
+  const RobotStatus s = encoders_backend_.apply_currents(u);
   if (s == RobotStatus::Ok && cfg_.camera_thread) publish_ahead();
   return s;
 }
 
-void CameraFeedback::safe_stop() { robot_.safe_stop(); }
+void CameraFeedback::safe_stop() { encoders_backend_.safe_stop(); }
 
-RobotStatus CameraFeedback::release() { return robot_.release(); }
+RobotStatus CameraFeedback::release() { return encoders_backend_.release(); }
 
 // --- The camera thread ----------------------------------------------------------------------
 
@@ -588,7 +591,7 @@ bool CameraFeedback::camera_shoot_newest() {
 }
 
 const char* CameraFeedback::fault_reason() const {
-  return fault_[0] != '\0' ? fault_ : robot_.fault_reason();
+  return fault_[0] != '\0' ? fault_ : encoders_backend_.fault_reason();
 }
 
 }  // namespace armop::control

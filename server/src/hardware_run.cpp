@@ -15,6 +15,7 @@
 #include "armop/hardware/powercube_protocol.hpp"
 #include "armop/model/error.hpp"
 #include "armop/model/kinematics.hpp"
+#include "armop/hardware/emulator.hpp"
 #include "armop/server/run_session.hpp"
 
 namespace armop {
@@ -43,6 +44,22 @@ std::vector<hardware::FaultSpec> parse_faults(const hardware::BackendSpec& spec,
   std::vector<hardware::FaultSpec> parsed;
   for (const std::string& f : faults) parsed.push_back(hardware::FaultSpec::parse(f));
   return parsed;
+}
+
+SessionCamera session_camera(BackendParts& b) {
+  SessionCamera c;
+  if (b.sim) {
+    c.plant = b.sim.get();
+  } else if (b.hw && b.hw->plant() != nullptr) {
+    // The emulated modules: the camera renders their plant, the loop reads and commands them.
+    c.plant = b.hw->plant();
+    c.encoders = {&b.hw->driver(), b.hw->emulator()->start_time()};
+    c.emulator = b.hw->emulator();
+    c.bus = b.hw->bus();
+  }
+  c.unavailable = "camera feedback needs a simulated plant for the synthetic camera to render "
+                  "(the simulated or the emulated backend); this one is the " + b.description;
+  return c;
 }
 
 BackendParts make_backend(const Scene& scene, const hardware::BackendSpec& spec,
@@ -86,11 +103,13 @@ RunResult run_on_backend(const Scene& scene, const Trajectory& planned, const Ru
   }
   validate_controller_choice(req, req.controller.value_or(scene.control.controller));
   const control::FeedbackMode mode = feedback_mode(req, true);
-  if (mode != control::FeedbackMode::Encoder && spec.hardware()) {
+  if (mode != control::FeedbackMode::Encoder && (spec.kind == hardware::BackendSpec::Kind::SocketCan ||
+                                                  spec.kind == hardware::BackendSpec::Kind::Socketcand)) {
     throw Error(ErrorKind::InvalidRequest, "feedback",
                 "feedback '" + req.feedback +
-                    "' closes the loop through the synthetic camera, which renders the simulated "
-                    "plant: --backend sim (the CAN backends have no camera source yet)");
+                    "' closes the loop through the synthetic camera, which renders a simulated "
+                    "plant: --backend sim or emulated (a real camera on the CAN backends is not "
+                    "supported yet)");
   }
   std::vector<hardware::FaultSpec> faults = parse_faults(spec, req.faults);
   const Trajectory start = trajectory_for_run(scene, planned, req);
@@ -112,8 +131,7 @@ RunResult run_on_backend(const Scene& scene, const Trajectory& planned, const Ru
     }
     q_now = js.q;
   }
-  SessionCamera camera;
-  camera.plant = backend.sim.get();
+  SessionCamera camera = session_camera(backend);
   camera.camera_thread = !req.virtual_time;  // wall time: the loop never renders
   RunSession session(scene, planned, req, q_now, camera);
 
@@ -129,7 +147,7 @@ RunResult run_on_backend(const Scene& scene, const Trajectory& planned, const Ru
   control::LoopClock* clock = backend.clock;
   // Camera feedback: the decorator is the plant the clock advances.
   std::unique_ptr<control::LoopClock> camera_clock;
-  if (control::CameraFeedback* v = session.camera_backend()) {
+  if (control::CameraFeedback* v = backend.sim ? session.camera_backend() : nullptr) {
     if (req.virtual_time) {
       camera_clock = std::make_unique<control::SimulatedClock>(*v, session.dt());
     } else {
@@ -137,6 +155,8 @@ RunResult run_on_backend(const Scene& scene, const Trajectory& planned, const Ru
     }
     clock = camera_clock.get();
     truth = v;
+  }
+  if (control::CameraFeedback* v = session.camera_backend()) {
     result.backend += std::string(", ") + control::to_string(mode) + " feedback through the " +
                       session.camera_description();
   }
@@ -150,7 +170,7 @@ RunResult run_on_backend(const Scene& scene, const Trajectory& planned, const Ru
                           [&](const control::RunLogRow& row) { result.log.push_back(row); });
   control::LoopRunner runner(scene.robot, robot, truth, *clock, recorder.sink());
   runner.set_safe_stop(
-      session_policy(scene, req.virtual_time ? LoopKind::Simulated : LoopKind::Live));
+      session_policy(scene, req.virtual_time ? LoopKind::VirtualRun : LoopKind::Live));
 
   std::unique_ptr<hardware::LoopWatchdog> watchdog;
   if (hw && !req.virtual_time) {

@@ -277,7 +277,7 @@ SimulationResult simulate(const Scene& scene, const Trajectory& planned,
   auto run_loop = [&](auto& plant, const control::GroundTruth& truth) {
     control::SimulatedClock clock(plant, result.dt);
     control::LoopRunner runner(scene.robot, backend, &truth, clock, recorder.sink());
-    runner.set_safe_stop(session_policy(scene, LoopKind::Simulated));
+    runner.set_safe_stop(session_policy(scene, LoopKind::Simulation));
     const control::LoopStatus status = session.run(runner);
     recorder.finish();
     result.summary = control::finish_summary(metrics, status, runner.stop_reason());

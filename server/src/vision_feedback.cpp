@@ -100,7 +100,7 @@ control::LostFramePolicy lost_policy(vision::LostMarkerPolicy p) {
 
 VisionFeedback make_vision_feedback(const Scene& scene, control::SimulatedRobot& robot,
                                     control::FeedbackMode mode, double max_period,
-                                    bool camera_thread) {
+                                    bool camera_thread, const control::CameraEncoders& encoders) {
   const vision::CameraSetup setup = camera_setup_of(scene);
   if (setup.source != "synthetic") {
     throw Error(ErrorKind::InvalidRequest, "feedback",
@@ -121,7 +121,7 @@ VisionFeedback make_vision_feedback(const Scene& scene, control::SimulatedRobot&
   if (camera_thread) cfg.camera_thread_priority = 30;
   VisionFeedback v;
   v.camera = std::make_unique<SyntheticJointCamera>(setup, scene.robot);
-  v.backend = std::make_unique<control::CameraFeedback>(robot, *v.camera, cfg);
+  v.backend = std::make_unique<control::CameraFeedback>(robot, *v.camera, cfg, encoders);
   char buf[200];
   std::snprintf(buf, sizeof buf, "synthetic camera %dx%d at %.0f fps, latency %.1f ms, on_lost %s",
                 setup.model.intrinsics.width, setup.model.intrinsics.height,

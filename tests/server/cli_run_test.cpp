@@ -155,6 +155,43 @@ TEST_F(CliRun, RunOnTheSimulatedClockGivesTheSamplesOfSimulateForEveryFeedback) 
   }
 }
 
+double max_col(const Log& l, const std::string& c) {
+  double m = 0.0;
+  for (std::size_t r = 0; r < l.rows.size(); ++r) m = std::max(m, l.col(r, c));
+  return m;
+}
+
+// The paper's experiment on the modules: the MPC closed through the camera. On the emulated
+// modules the synthetic camera renders their plant; the loop reads and commands them over the
+// bus. The true tool error stays within 1 mm of the in-process simulation's through the same
+// camera (the modules add the bus's ~3.5 ms from measurement to current, as with encoders).
+TEST_F(CliRun, CameraFeedbackThroughTheEmulatedModulesTracksAsTheSimulationDoes) {
+  for (const std::string feedback : {"vision", "fused"}) {
+    SCOPED_TRACE(feedback);
+    const std::string emu = (dir / ("emu-" + feedback + ".csv")).string();
+    const std::string sim = (dir / ("sim-" + feedback + ".csv")).string();
+    const CliResult e = run_armop("run --traj " + traj + " --backend emulated --virtual-time --feedback " +
+                                      feedback + " --out " + emu,
+                                  dir);
+    ASSERT_EQ(e.exit_code, 0) << e.out << e.err;
+    EXPECT_NE(e.out.find(feedback + " feedback through the synthetic camera"), std::string::npos) << e.out;
+    EXPECT_NE(e.out.find("completed after 501 samples"), std::string::npos) << e.out;
+    EXPECT_NE(e.out.find(", 0 lost"), std::string::npos) << e.out;
+    const CliResult s = run_armop("simulate --traj " + traj + " --feedback " + feedback + " --out " + sim, dir);
+    ASSERT_EQ(s.exit_code, 0) << s.err;
+    const Log le = read_log(emu), ls = read_log(sim);
+    ASSERT_EQ(le.rows.size(), ls.rows.size());
+    EXPECT_LT(max_col(le, "e_ee_true"), 5e-3);
+    EXPECT_LT(std::abs(max_col(le, "e_ee_true") - max_col(ls, "e_ee_true")), 1e-3);
+  }
+  // Without a simulated plant there is nothing for the synthetic camera to render: bad usage.
+  const CliResult r = run_armop("run --traj " + traj + " --backend socketcand:127.0.0.1:1 --feedback vision --out " +
+                                    (dir / "x.csv").string(),
+                                dir);
+  EXPECT_EQ(r.exit_code, 2) << r.err;
+  EXPECT_NE(r.err.find("--feedback"), std::string::npos) << r.err;
+}
+
 TEST_F(CliRun, AnInjectedFaultEndsTheRunWithItsNameAndTheLogUpToIt) {
   const std::string out = (dir / "log.csv").string();
   const CliResult r = run_armop("run --traj " + traj +

@@ -64,9 +64,11 @@ TEST(CliSimulate, PaperFrozenIsWorseThanTheDefaultAndFeedForwardFallsAway) {
           "simulate " + kScene + " --traj " + traj + " --paper --prediction frozen --out " + b, dir)
           .exit_code,
       0);
-  ASSERT_EQ(run_armop("simulate " + kScene + " --traj " + traj + " --controller ff --out " + c, dir)
-                .exit_code,
-            0);
+  // Feed-forward alone falls away from the path until the scene's safe_stop: guard ends it, as it
+  // would on the arm: exit 1, the reason in the summary, the log up to the stop.
+  const auto ff = run_armop("simulate " + kScene + " --traj " + traj + " --controller ff --out " + c, dir);
+  EXPECT_EQ(ff.exit_code, 1);
+  EXPECT_NE(ff.out.find("STOPPED: a joint limit is about to be crossed"), std::string::npos) << ff.out;
   EXPECT_LT(max_e_ee(a), max_e_ee(b));
   EXPECT_GT(max_e_ee(c), 0.1);
 }

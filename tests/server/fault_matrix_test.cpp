@@ -263,6 +263,21 @@ TEST_P(FaultMatrix, EndsInASafeStopWithTheReasonAndOnlyTheStopSequenceFollows) {
       emulator->add_fault(f);
     }
     stall = std::make_unique<BusStall>(BusStall{hw.hw->bus()->time()});
+    if (camera) {
+      // The camera renders the emulated modules' plant; the loop reads and commands the modules
+      // through it (as armop run --backend emulated --feedback vision).
+      const control::CameraEncoders modules{&hw.hw->driver(), emulator->start_time()};
+      vision = make_vision_feedback(scene, *hw.hw->plant(), control::FeedbackMode::Vision, kDt,
+                                    false, modules);
+      control::CameraFault cf;
+      cf.after = hw.hw->plant()->time() + kFaultAt;  // the plant's clock ran through the setup
+      faulty = std::make_unique<control::FaultyCamera>(*vision.camera, cf);
+      camera_backend = std::make_unique<control::CameraFeedback>(
+          *hw.hw->plant(), *faulty, vision.backend->config(), modules);
+      hw.hw->bus()->locked([&] { emulator->set_integrator(camera_backend.get()); });
+      camera_backend->restart();
+      robot = camera_backend.get();
+    }
   }
   std::unique_ptr<control::StarvedClock> starved;
   if (row.fault == Fault::DeadlineMisses) {
@@ -439,6 +454,8 @@ std::vector<Row> rows() {
   r.push_back({"MarkerOccluded", Backend::Sim, Fault::MarkerOccluded, F, "camera: blind"});
   r.push_back({"AllMarkersLost", Backend::Sim, Fault::AllMarkersLost, F, "camera: blind"});
   r.push_back({"CameraFrozen", Backend::Sim, Fault::CameraFrozen, F, "camera frozen (no new frame)"});
+  // A camera that stops delivering while the loop runs through the emulated modules.
+  r.push_back({"CameraFramesDroppedEmulated", Backend::Emulated, Fault::CameraFramesDropped, F, "frame dropped"});
   for (Backend b : {Backend::Sim, Backend::Emulated}) {
     const std::string s = b == Backend::Sim ? "Sim" : "Emulated";
     r.push_back({"QpInfeasible" + s, b, Fault::QpInfeasible, S, "the QP was infeasible"});

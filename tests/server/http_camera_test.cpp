@@ -327,15 +327,39 @@ TEST_F(HttpCamera, RunsCloseTheLoopThroughTheCamera) {
   }
 }
 
-TEST_F(HttpCamera, CameraFeedbackNeedsTheSimulatedBackend) {
+// The paper's experiment on the modules: on the emulated backend the synthetic camera renders the
+// modules' plant and the loop reads and commands them. An encoder run after the camera run tracks
+// as well as one on a fresh server (no camera state leaks into it).
+TEST_F(HttpCamera, CameraFeedbackRunsOnTheEmulatedModulesAndTheNextEncoderRunIsUnaffected) {
   serve({"--backend", "emulated", "--camera", "none"});
+  EXPECT_EQ(status()["backend"].value("camera_feedback", false), true) << status().dump();
   const std::string plan = done_plan();
-  auto r = client().Post("/api/runs", op_, json{{"plan_id", plan}, {"feedback", "vision"}}.dump(),
-                         "application/json");
-  ASSERT_TRUE(r);
-  EXPECT_EQ(r->status, 400) << r->body;
-  EXPECT_EQ(body_of(r).value("field", ""), "feedback");
-  EXPECT_NE(body_of(r).value("error", "").find("simulated backend"), std::string::npos) << r->body;
+#if defined(__SANITIZE_THREAD__) || defined(__SANITIZE_ADDRESS__)
+  const bool tracking_checked = false;  // frames 100-200 ms old under the sanitizers
+#else
+  const bool tracking_checked = true;
+#endif
+  for (const char* feedback : {"vision", "encoder"}) {
+    SCOPED_TRACE(feedback);
+    auto r = client().Post("/api/runs", op_, json{{"plan_id", plan}, {"feedback", feedback}}.dump(),
+                           "application/json");
+    ASSERT_TRUE(r);
+    ASSERT_EQ(r->status, 201) << r->body;
+    const json ended = wait_for_end(body_of(r).value("id", ""));
+    EXPECT_EQ(ended["settings"].value("feedback", ""), feedback) << ended.dump();
+    if (std::string(feedback) != "encoder") {
+      const json& cam = ended["metrics"]["camera"];
+      ASSERT_TRUE(cam.is_object()) << ended.dump();
+      EXPECT_GT(cam["frames"].get<int>(), 0);
+      EXPECT_EQ(cam["frames_on_loop_thread"], 0) << cam.dump();
+    }
+    if (!tracking_checked) {
+      if (ended.value("outcome", "") != "completed") return;  // the arm may be stopped safely
+      continue;
+    }
+    EXPECT_EQ(ended.value("outcome", ""), "completed") << ended.dump();
+    EXPECT_LT(ended["metrics"]["max_e_ee_true"].get<double>(), 0.02) << ended.dump();
+  }
 }
 
 }  // namespace

@@ -69,10 +69,15 @@ TEST(RunSession, SimulatedTimeHasNoDeadlinesAndTheServerHandsTheEndToItsIdlePoli
   const control::SafeStopPolicy live = session_policy(s, LoopKind::Live);
   EXPECT_EQ(live.max_missed_deadlines, s.safe_stop.policy.max_missed_deadlines);
   EXPECT_TRUE(live.stop_at_end);
-  const control::SafeStopPolicy sim = session_policy(s, LoopKind::Simulated);
+  const control::SafeStopPolicy sim = session_policy(s, LoopKind::Simulation);
   EXPECT_EQ(sim.max_missed_deadlines, 0);
   EXPECT_EQ(sim.joint_limit_margin, s.safe_stop.policy.joint_limit_margin);
   EXPECT_EQ(sim.max_fallbacks, s.safe_stop.policy.max_fallbacks);
+  EXPECT_EQ(sim.duration, s.safe_stop.policy.duration);
+  EXPECT_FALSE(sim.stop_at_end);
+  const control::SafeStopPolicy virtual_run = session_policy(s, LoopKind::VirtualRun);
+  EXPECT_EQ(virtual_run.max_missed_deadlines, 0);
+  EXPECT_TRUE(virtual_run.stop_at_end);
   EXPECT_FALSE(session_policy(s, LoopKind::Server).stop_at_end);
 }
 
@@ -115,8 +120,10 @@ class ServerLoop {
     RunSession session(scene_, planned, c, now.q, cam);
     sink_.begin(session.total_samples(), o, feedback_);
     feedback_.use(session.camera_backend());
+    session.attach();
     runner_.run(session.program(), sink_.stop.get_token());
     feedback_.use(nullptr);
+    session.detach();
     idle(3);
     return std::move(sink_.rows);
   }

@@ -333,10 +333,10 @@ test('browser on the emulated backend: backend, module states in words, reset an
       await shot(page, 'hw-1-modules');
     });
 
-    await t.test('camera feedback is not offered on a hardware backend (the server refuses it there)', async () => {
-      await page.waitForSelector('#run-feedback[data-camera="hardware"]', { timeout: 15000 });
+    await t.test('camera feedback is offered on the emulated modules (the synthetic camera renders their plant)', async () => {
+      await page.waitForSelector('#run-feedback[data-camera="offered"]', { timeout: 15000 });
       const options = await page.$$eval('#run-feedback option', (os) => os.map((o) => [o.value, o.disabled]));
-      assert.deepEqual(options, [['encoder', false], ['vision', true], ['fused', true]]);
+      assert.deepEqual(options, [['encoder', false], ['vision', false], ['fused', false]]);
       assert.equal(await page.inputValue('#run-feedback'), 'encoder');
     });
 
@@ -366,6 +366,45 @@ test('browser on the emulated backend: backend, module states in words, reset an
       await page.waitForFunction(() => /I\/O mean [0-9.]+ ms per cycle, [0-9]+ % of the 20 ms period/.test(document.querySelector('#plot-note').textContent), null, { timeout: 60000 });
       await page.waitForFunction(() => !/running|stopping/.test(document.querySelector('#st-mode').textContent), null, { timeout: 60000 });
       await shot(page, 'hw-2-run');
+    });
+
+    await t.test('a vision run on the modules, then an encoder run: both complete, history shows the frames', async () => {
+      const ids = await page.evaluate(async () => {
+        const auth = { Authorization: `Bearer ${sessionStorage.getItem('armop.token')}`, 'Content-Type': 'application/json' };
+        const call = async (method, url, body) => {
+          const r = await fetch(url, { method, headers: auth, body: body && JSON.stringify(body) });
+          const j = await r.json();
+          if (!r.ok) throw new Error(`${method} ${url}: ${r.status} ${JSON.stringify(j)}`);
+          return j;
+        };
+        const plan = await call('POST', '/api/plans', { from: [0.6, 0.2], to: [0.0, 1.0636], duration: 3 });
+        for (let i = 0; i < 600; i++) {
+          if ((await call('GET', `/api/plans/${plan.id}`)).status === 'done') break;
+          await new Promise((r) => setTimeout(r, 100));
+        }
+        const ended = async (id) => {
+          for (let i = 0; i < 600; i++) {
+            const r = await call('GET', `/api/runs/${id}`);
+            if (r.outcome !== 'running') return r;
+            await new Promise((res) => setTimeout(res, 100));
+          }
+          throw new Error(`run ${id} did not end`);
+        };
+        const out = [];
+        for (const feedback of ['vision', 'encoder']) {
+          const run = await call('POST', '/api/runs', { plan_id: plan.id, feedback });
+          const r = await ended(run.id);
+          out.push([run.id, r.outcome, r.stop_reason || '']);
+        }
+        return out;
+      });
+      for (const [id, status, reason] of ids) assert.equal(status, 'completed', `${id}: ${reason}`);
+      await page.click('#view-history');
+      const row = page.locator(`#history-table tbody tr[data-run="${ids[0][0]}"]`);
+      await row.locator('.feedback[data-feedback="vision"]').waitFor({ timeout: 20000 });
+      assert.match(await row.locator('.feedback').textContent(), /vision: [1-9][0-9]* frames, 0 lost/);
+      await shot(page, 'hw-3-vision-history');
+      await page.click('#view-live');
     });
 
     await t.test('a viewer sees the modules but no reset or home', async () => {

@@ -241,7 +241,11 @@ void PowerCubeEmulator::advance_to(double t, VirtualBus& bus) {
         if (expiry > t_ && expiry < next) next = expiry;
       }
     }
-    plant_.advance(next - t_);
+    if (integrator_ != nullptr) {
+      integrator_->advance(next - t_);
+    } else {
+      plant_.advance(next - t_);
+    }
     t_ = next;
     bool changed = false;
     for (Module& m : modules_) {

@@ -1,10 +1,11 @@
 #pragma once
-// The simulated backend as the operator's loop sees it: the plant itself (encoder feedback) or,
-// for a run with camera feedback, the camera decorator around the same plant
-// (control::CameraFeedback: the synthetic camera renders the plant's true state at each exposure,
-// the tracker measures it, the controller gets the angles). One object for the loop's lifetime,
-// so that the LoopRunner and the wall clock keep their references; the loop thread switches
-// between runs. Allocation-free.
+// The robot as the operator's loop sees it: the backend itself (the simulated plant, or the CAN
+// modules: encoder feedback) or, for a run with camera feedback, the run's camera decorator in
+// front of it (control::CameraFeedback: the synthetic camera renders the plant's true state at
+// each exposure, the tracker measures it, the controller gets the angles; on the emulated
+// backend the decorator reads and commands the modules). One object for the loop's lifetime, so
+// that the LoopRunner and the wall clock keep their references; the loop thread switches between
+// runs (RunSession::attach() starts the camera's frame clock). Allocation-free.
 //
 // It also plays the modules' part for the loop watchdog (armop serve): when the loop thread stalls
 // longer than the scene's hardware.loop_watchdog, the watchdog's thread calls watchdog_halt() and
@@ -25,14 +26,19 @@ namespace armop {
 
 class FeedbackSwitch final : public control::RobotBackend, public control::GroundTruth {
  public:
-  /// `loop_watchdog` [s]: the scene's hardware.loop_watchdog, for the fault's text.
+  /// The simulated plant. `loop_watchdog` [s]: the scene's hardware.loop_watchdog, for the
+  /// fault's text.
   explicit FeedbackSwitch(control::SimulatedRobot& plant, double loop_watchdog = 0.2)
-      : plant_(plant) {
+      : base_(plant), plant_(&plant) {
     std::snprintf(watchdog_reason_, sizeof watchdog_reason_,
                   "the loop watchdog braked the arm: the loop did not tick for longer than "
                   "hardware.loop_watchdog (%.3g s)",
                   loop_watchdog);
   }
+
+  /// CAN modules: their own watchdog halts them (hardware::LoopWatchdog -> watchdog_halt()), the
+  /// transport's clock paces the loop; the truth, where there is one, is the backend's.
+  explicit FeedbackSwitch(control::RobotBackend& modules) : base_(modules) {}
 
   /// Any thread (the loop watchdog's): the loop stalled; the brakes engage as of now.
   void watchdog_halt() {
@@ -41,15 +47,13 @@ class FeedbackSwitch final : public control::RobotBackend, public control::Groun
   }
   bool watchdog_halted() const { return halted_.load(std::memory_order_acquire); }
 
-  /// Loop thread, between runs: the camera decorator for the next run (its frame clock starts
-  /// at the plant's time now), or nullptr for the plant's encoders.
-  void use(control::CameraFeedback* camera) {
-    camera_ = camera;
-    if (camera_ != nullptr) camera_->restart();
-  }
+  /// Loop thread, between runs: the camera decorator for the next run, or nullptr for the
+  /// backend's encoders.
+  void use(control::CameraFeedback* camera) { camera_ = camera; }
   bool camera_active() const { return camera_ != nullptr; }
 
-  /// The wall clock's plant: the decorator integrates the plant piecewise around its exposures.
+  /// The wall clock's plant (simulated backend): the decorator integrates the plant piecewise
+  /// around its exposures.
   void advance(double dt) {
     if (halted_.load(std::memory_order_acquire) && !braked_by_watchdog_) {
       // The part of this step after the watchdog fired passes on the brakes.
@@ -83,13 +87,14 @@ class FeedbackSwitch final : public control::RobotBackend, public control::Groun
   }
   const char* fault_reason() const override {
     if (halted_.load(std::memory_order_acquire)) return watchdog_reason_;
-    return camera_ != nullptr ? camera_->fault_reason() : plant_.fault_reason();
+    return camera_ != nullptr ? camera_->fault_reason() : base_.fault_reason();
   }
-  Vec2 true_angles() const override { return plant_.true_angles(); }
+  /// The simulated backend's truth (the CAN backends' truth is the backend's own).
+  Vec2 true_angles() const override { return plant_->true_angles(); }
 
  private:
   control::RobotBackend& active() {
-    return camera_ != nullptr ? static_cast<control::RobotBackend&>(*camera_) : plant_;
+    return camera_ != nullptr ? static_cast<control::RobotBackend&>(*camera_) : base_;
   }
   static std::int64_t steady_ns() {
     return std::chrono::duration_cast<std::chrono::nanoseconds>(
@@ -100,15 +105,16 @@ class FeedbackSwitch final : public control::RobotBackend, public control::Groun
     if (camera_ != nullptr) {
       camera_->advance(dt);
     } else {
-      plant_.advance(dt);
+      plant_->advance(dt);
     }
   }
   void brake_for_watchdog() {
-    plant_.safe_stop();
+    plant_->safe_stop();
     braked_by_watchdog_ = true;
   }
 
-  control::SimulatedRobot& plant_;
+  control::RobotBackend& base_;
+  control::SimulatedRobot* plant_ = nullptr;  // the simulated backend's; nullptr on CAN
   control::CameraFeedback* camera_ = nullptr;
   std::atomic<bool> halted_{false};
   std::atomic<std::int64_t> halt_ns_{0};

@@ -452,19 +452,15 @@ struct Operator::Impl {
   json scene_doc;
 
   // The robot and its loop (loop thread only, after start).
-  std::unique_ptr<FeedbackSwitch> feedback_switch;  // the simulated backend: encoders or camera
+  std::unique_ptr<FeedbackSwitch> feedback_switch;  // encoders or the run's camera
+  bool camera_feedback_offered = false;  // a simulated plant for the synthetic camera to render
   BackendParts backend;
   control::RobotBackend& robot;
   control::LoopClock& clock;
   hardware::PowerCubeDriver* driver = nullptr;  // CAN backends
   control::SpscRing<RunLogRow> samples{8192};
   control::SpscRing<RunEnd> ends{16};
-  class RingSink final : public control::SampleSink {
-   public:
-    explicit RingSink(control::SpscRing<RunLogRow>& r) : ring(r) {}
-    bool on_sample(const RunLogRow& row) override { return ring.try_push(row); }
-    control::SpscRing<RunLogRow>& ring;
-  } sink{samples};
+  RingSink sink{samples, /*wait_when_full=*/false};  // wall time: a full ring drops, counted
   control::LoopRunner runner;
   control::HoldController hold;
   StateSnapshot snapshot;
@@ -628,6 +624,11 @@ BackendParts make_operator_backend(const Scene& scene, const OperatorOptions& op
     b.robot = feedback_switch.get();
     b.truth = feedback_switch.get();
     b.clock = b.sim_clock.get();
+  } else {
+    // The modules through the switch too: a run may close the loop through the camera rendering
+    // the emulated plant (session_camera()).
+    feedback_switch = std::make_unique<FeedbackSwitch>(b.hw->driver());
+    b.robot = feedback_switch.get();
   }
   return b;
 }
@@ -660,6 +661,7 @@ Operator::Impl::Impl(const OperatorOptions& opts)
       runner(scene.robot, robot, backend.truth, clock, sink),
       hold(scene.robot, scene.control.pid, scene.control.dt) {
   scene_doc = make_scene_doc(scene);
+  camera_feedback_offered = session_camera(backend).plant != nullptr;
   // Every backend stops as the scene's safe_stop: says (streaks, a joint limit ahead, the ramp or
   // hold before the halt), so that a stop looks in simulation as it does on the arm. What follows
   // a completed trajectory is the server's idle policy (server.idle: hold or brake), not a halt.
@@ -687,7 +689,7 @@ Operator::Impl::Impl(const OperatorOptions& opts)
     last_stop_reason = "run " + id + " was aborted: the server ended while it ran";
   }
   const double dog_timeout = scene.hardware.loop_watchdog;
-  if (FeedbackSwitch* fs = feedback_switch.get()) {
+  if (FeedbackSwitch* fs = backend.sim ? feedback_switch.get() : nullptr) {
     watchdog = std::make_unique<hardware::LoopWatchdog>(dog_timeout, [fs] { fs->watchdog_halt(); });
   } else if (hardware::PowerCubeDriver* d = driver) {
     watchdog = std::make_unique<hardware::LoopWatchdog>(dog_timeout, [d] { d->watchdog_halt(); });
@@ -827,7 +829,8 @@ void Operator::Impl::loop_main() {
           // Camera feedback (vision, fused): the loop switches to the session's camera decorator
           // at the start and back to the encoders before it reports the end; afterwards the
           // writer reads its statistics.
-          if (feedback_switch) feedback_switch->use(run->session->camera_backend());
+          feedback_switch->use(run->session->camera_backend());
+          run->session->attach();
           if (run->dt != clock.period()) runner.retime(run->dt);
           runner.begin(run->session->program());
         }
@@ -880,7 +883,8 @@ void Operator::Impl::loop_main() {
     if (run != nullptr && status != control::LoopStatus::Running) {
       const bool ok = status == control::LoopStatus::Completed;
       const bool camera_run = feedback_switch && feedback_switch->camera_active();
-      if (feedback_switch) feedback_switch->use(nullptr);  // the encoders again, between runs
+      feedback_switch->use(nullptr);  // the encoders again, between runs
+      run->session->detach();
       if (clock.period() != scene.control.dt) runner.retime(scene.control.dt);
       if (ok && driver != nullptr && !driver->enabled()) {
         braked = true;  // the modules ended halted
@@ -922,9 +926,11 @@ void Operator::Impl::loop_main() {
   // Shutdown: a moving robot is brought to a safe stop before the loop ends.
   if (run != nullptr) {
     robot.safe_stop();
+    runner.abandon();  // the writer frees the run once it has recorded its end
     run->halted = true;
     if (run->stop_ticks == 0) run->stop_after = runner.run_samples();
-    if (feedback_switch) feedback_switch->use(nullptr);
+    feedback_switch->use(nullptr);
+    run->session->detach();
     post_end(
         {run, control::LoopStatus::Stopped, "stopped: the server shut down", runner.run_samples()});
   }
@@ -1452,10 +1458,9 @@ std::unique_ptr<ActiveRun> Operator::Impl::prepare_run(const json& j) {
   // between runs, so the state read here is where the run will start.
   const StateSnapshot::Values v = snapshot.read();
   const Vec2 q_now(v[StateSnapshot::Q1], v[StateSnapshot::Q2]);
-  // The loop closes through pixels on the simulated plant only: the synthetic camera renders the
-  // plant's true state at each exposure, which the loop publishes to the run's camera thread.
-  SessionCamera camera;
-  camera.plant = backend.sim.get();
+  // The loop closes through pixels where there is a simulated plant (sim, emulated): the synthetic
+  // camera renders its true state at each exposure, published to the run's camera thread.
+  SessionCamera camera = session_camera(backend);
   camera.camera_thread = true;  // the loop never renders
   camera.unavailable = "feedback '" + feedback +
                        "' needs the simulated backend (armop serve --backend sim); this server "
@@ -1548,6 +1553,7 @@ json Operator::Impl::status_doc() const {
   }
   json backend_doc{{"kind", backend.spec.hardware() ? backend.spec.text : "sim"},
                    {"description", backend.description},
+                   {"camera_feedback", camera_feedback_offered},
                    {"modules", modules_doc(v)}};
   return json{{"server",
                {{"robot", scene.name},

@@ -10,6 +10,8 @@
 #include <cstring>
 
 #include "armop/hardware/backend.hpp"
+#include "armop/hardware/emulator.hpp"
+#include "armop/hardware/virtual_bus.hpp"
 #include "armop/model/error.hpp"
 #include "armop/model/kinematics.hpp"
 #include "armop/control/closed_loop.hpp"
@@ -59,7 +61,10 @@ std::string prepare_realtime_thread(bool lock_memory) {
 control::SafeStopPolicy session_policy(const Scene& scene, LoopKind kind) {
   control::SafeStopPolicy p = scene.safe_stop.policy;
   switch (kind) {
-    case LoopKind::Simulated:
+    case LoopKind::Simulation:
+      p.stop_at_end = false;
+      [[fallthrough]];
+    case LoopKind::VirtualRun:
       // The simulated plant waits for the loop: a step that takes long is no missed deadline,
       // and a slow host must not change a simulation's result.
       p.max_missed_deadlines = 0;
@@ -101,7 +106,10 @@ RunSession::RunSession(const Scene& scene, const Trajectory& planned,
       control::RunPhase::Trajectory, std::move(traj), std::move(main.controller)));
   if (feedback_ != control::FeedbackMode::Encoder) {
     // Built here, off the loop: the camera's images and rings are allocated now.
-    VisionFeedback v = make_vision_feedback(scene, *camera.plant, feedback_, dt, camera.camera_thread);
+    VisionFeedback v = make_vision_feedback(scene, *camera.plant, feedback_, dt,
+                                            camera.camera_thread, camera.encoders);
+    emulator_ = camera.emulator;
+    bus_ = camera.bus;
     camera_ = std::move(v.camera);
     vision_ = std::move(v.backend);
     camera_description_ = std::move(v.description);
@@ -109,15 +117,36 @@ RunSession::RunSession(const Scene& scene, const Trajectory& planned,
 }
 
 // The decorator (and its camera thread) goes before the camera it shoots with.
-RunSession::~RunSession() { vision_.reset(); }
+RunSession::~RunSession() {
+  detach();
+  vision_.reset();
+}
+
+void RunSession::attach() {
+  if (!vision_) return;
+  if (emulator_ != nullptr) {
+    bus_->locked([&] { emulator_->set_integrator(vision_.get()); });
+  }
+  attached_ = true;
+  // The camera's frame clock starts at the plant's time now, on the plant's thread (this one).
+  vision_->restart();
+}
+
+void RunSession::detach() {
+  if (!attached_) return;
+  if (emulator_ != nullptr) {
+    bus_->locked([&] { emulator_->set_integrator(nullptr); });
+  }
+  attached_ = false;
+}
 
 control::LoopStatus RunSession::run(control::LoopRunner& runner, const std::stop_token& stop,
                                     hardware::LoopWatchdog* watchdog) {
-  // The camera's frame clock starts at the plant's time now, on the plant's thread (this one).
-  if (vision_) vision_->restart();
+  attach();
   if (watchdog != nullptr) watchdog->arm();
   const control::LoopStatus status = runner.run(program_, stop);
   if (watchdog != nullptr) watchdog->disarm();
+  detach();
   return status;
 }
 

@@ -78,7 +78,13 @@ int run_simulate(const SimulateArgs& a) {
     }
     std::printf("%s\nWrote %s.\n", simulation_summary(result).c_str(), a.out.c_str());
     if (!a.mcap.empty()) std::printf("Wrote %s.\n", a.mcap.c_str());
-    return result.summary.completed ? 0 : 1;
+    if (!result.summary.completed) {
+      // The scene's safe_stop: ended it, as it would end the run on the arm.
+      std::fprintf(stderr, "armop simulate: %s: %s\n", result.summary.faulted ? "faulted" : "stopped",
+                   result.summary.stop_reason.c_str());
+      return 1;
+    }
+    return 0;
   });
 }
 

@@ -278,15 +278,16 @@ function applyStatus(s) {
   updateControls();
 }
 
-// Camera feedback closes the loop through the synthetic camera on the simulated plant only (the
-// server refuses it on hardware): on a hardware backend vision and fused are not offered.
+// Camera feedback closes the loop through the synthetic camera rendering a simulated plant (the
+// simulated or the emulated backend: status backend.camera_feedback); elsewhere the server refuses
+// it, so vision and fused are not offered.
 function renderFeedbackChoices(b) {
-  const sim = !b || b.kind === 'sim';
+  const sim = !b || (b.camera_feedback ?? b.kind === 'sim');
   const select = $('run-feedback');
   for (const o of select.options) {
     if (o.value === 'encoder') continue;
     o.disabled = !sim;
-    o.title = sim ? '' : `Camera feedback runs on the simulated backend only (this server drives ${b.kind})`;
+    o.title = sim ? '' : `Camera feedback needs a simulated plant to render (sim or emulated; this server drives ${b.kind})`;
   }
   if (!sim && select.value !== 'encoder') select.value = 'encoder';
   select.dataset.camera = sim ? 'offered' : 'hardware';

@@ -246,13 +246,26 @@ struct CameraFeedbackStats {
   int offset_rejected = 0;
 };
 
-class CameraFeedback final : public RobotBackend, public GroundTruth {
+/// The encoders and the motors a camera decorator sits in front of, when they are not the
+/// simulated plant's own: the PowerCube modules of the emulated backend, whose plant the
+/// synthetic camera renders. `time_offset` [s]: the encoders' time stamp minus the plant's time
+/// at the same instant (the emulator's start on the bus's clock).
+struct CameraEncoders {
+  RobotBackend* backend = nullptr;
+  double time_offset = 0.0;
+};
+
+class CameraFeedback final : public RobotBackend, public GroundTruth, public PlantIntegrator {
  public:
   /// References must outlive the decorator. Throws std::invalid_argument for a bad config.
+  /// `encoders`: read and command through another backend in front of the same plant (the
+  /// emulated modules); the plant itself when empty. Its time stamps are taken to the plant's
+  /// time base (time_offset), so that frames, encoders and the controller share one clock.
   /// Without a camera thread the run starts at once (restart()). With one (cfg.camera_thread),
   /// construction reads nothing of the plant's state, which may be advancing on another thread
   /// meanwhile: call restart() on the plant's thread before the first tick (FeedbackSwitch::use).
-  CameraFeedback(SimulatedRobot& robot, JointCamera& camera, const CameraFeedbackConfig& cfg);
+  CameraFeedback(SimulatedRobot& robot, JointCamera& camera, const CameraFeedbackConfig& cfg,
+                 const CameraEncoders& encoders = {});
   /// Stops and joins the camera thread (waits for a frame being rendered).
   ~CameraFeedback() override;
   CameraFeedback(const CameraFeedback&) = delete;
@@ -262,9 +275,9 @@ class CameraFeedback final : public RobotBackend, public GroundTruth {
   /// camera's frame clock starts at the plant's time, the arm is taken to have rested there
   /// before, histories, statistics and the offset estimate start afresh. Allocation-free.
   void restart();
-  /// Integrates the plant by dt [s] (the loop clock calls this), keeping the true state at every
-  /// exposure start, middle and end.
-  void advance(double dt);
+  /// Integrates the plant by dt [s] (the loop clock or the emulator calls this), keeping the true
+  /// state at every exposure start, middle and end.
+  void advance(double dt) override;
 
   [[nodiscard]] RobotStatus read_state(JointState& out) override;
   [[nodiscard]] RobotStatus apply_currents(const Vec2& u) override;
@@ -317,6 +330,8 @@ class CameraFeedback final : public RobotBackend, public GroundTruth {
   void push_to_camera(const ToCamera& m);
 
   SimulatedRobot& robot_;
+  RobotBackend& encoders_backend_;  // robot_, or the modules in front of it
+  double encoder_time_offset_;
   JointCamera& camera_;
   CameraFeedbackConfig cfg_;
   StateHistory truth_;     // TRUE link angles and velocities at the exposure instants

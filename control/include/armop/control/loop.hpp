@@ -227,6 +227,10 @@ class LoopRunner {
   std::uint64_t stop_detected_tick() const { return detected_tick_; }
   std::uint64_t halt_tick() const { return halt_tick_; }
 
+  /// Lets go of the active program without running it further: the caller has brought the robot
+  /// to a safe stop itself (a server shutting down mid-run) and may free the program now.
+  void abandon() { release_program(); }
+
   /// The safe-stop policy for the next programs (not during one).
   void set_safe_stop(const SafeStopPolicy& policy) { policy_ = policy; }
 

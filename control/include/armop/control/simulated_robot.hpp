@@ -38,7 +38,16 @@ PlantConfig load_plant_config(const ConfigNode& plant);
 /// The plant's true parameters: the model with the mismatch of `cfg` applied.
 RobotParams plant_truth(const RobotParams& model, const PlantConfig& cfg);
 
-class SimulatedRobot final : public RobotBackend, public GroundTruth {
+/// What advances a simulated plant's time: the plant itself, or a decorator that integrates it
+/// piecewise (CameraFeedback keeps the true state at every camera exposure). The emulated
+/// PowerCube modules advance their plant through one.
+class PlantIntegrator {
+ public:
+  virtual ~PlantIntegrator() = default;
+  virtual void advance(double dt) = 0;
+};
+
+class SimulatedRobot final : public RobotBackend, public GroundTruth, public PlantIntegrator {
  public:
   static constexpr int kMaxPendingCommands = 256;  ///< commands in flight within io_delay
 
@@ -54,7 +63,7 @@ class SimulatedRobot final : public RobotBackend, public GroundTruth {
   /// Sets the true state x = [q; qd] (true angles, not encoder readings) and time; clears inputs.
   void reset(const Vec4& x_true, double t = 0.0);
   /// Integrates the plant by dt [s] >= 0.
-  void advance(double dt);
+  void advance(double dt) override;
 
   [[nodiscard]] RobotStatus read_state(JointState& out) override;
   [[nodiscard]] RobotStatus apply_currents(const Vec2& u) override;

@@ -47,6 +47,10 @@ struct BackendOptions {
 std::vector<hardware::FaultSpec> parse_faults(const hardware::BackendSpec& spec,
                                               const std::vector<std::string>& faults);
 
+/// The camera a run on `backend` may close its loop through: the synthetic camera rendering the
+/// simulated plant or the emulated modules' plant; none on the other CAN backends.
+struct SessionCamera;
+SessionCamera session_camera(BackendParts& backend);
 /// Builds the backend of `spec`; throws what the driver's start throws.
 BackendParts make_backend(const Scene& scene, const hardware::BackendSpec& spec,
                           const BackendOptions& options);

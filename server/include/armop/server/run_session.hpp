@@ -31,6 +31,8 @@
 namespace armop {
 namespace hardware {
 class LoopWatchdog;
+class PowerCubeEmulator;
+class VirtualBus;
 }
 
 /// Within this of the trajectory's first sample, per joint, the arm is at its start and the run
@@ -55,15 +57,23 @@ std::string prepare_realtime_thread(bool lock_memory);
 
 /// How the scene's `safe_stop:` applies to a caller's loop.
 enum class LoopKind {
-  Simulated,  ///< simulated time (simulate, sweep, run --virtual-time): no deadline to miss
-  Live,       ///< wall-clock time (run): the policy as the scene says
-  Server,     ///< armop serve: a completed trajectory is followed by server.idle, not a halt
+  /// armop simulate and sweep: simulated time has no deadline to miss, and the run ends with its
+  /// last sample (what follows a completed trajectory is not part of a simulation's log)
+  Simulation,
+  VirtualRun,  ///< armop run --virtual-time: no deadline to miss; halts at the end as on the arm
+  Live,        ///< armop run in wall-clock time: the policy as the scene says
+  Server,      ///< armop serve: a completed trajectory is followed by server.idle, not a halt
 };
 control::SafeStopPolicy session_policy(const Scene& scene, LoopKind kind);
 
-/// The simulated plant a synthetic camera renders, when the backend has one.
+/// The simulated plant a synthetic camera renders, when the backend has one: the simulated
+/// backend's, or the emulated modules' (then read and commanded through the modules, and the
+/// emulator integrates the plant through the camera while the run goes).
 struct SessionCamera {
   control::SimulatedRobot* plant = nullptr;  ///< nullptr: no camera (encoder feedback only)
+  control::CameraEncoders encoders;          ///< the modules in front of the plant, if any
+  hardware::PowerCubeEmulator* emulator = nullptr;  ///< the emulator driving `plant`, if any
+  hardware::VirtualBus* bus = nullptr;              ///< its bus (for its lock)
   /// Render on a camera thread of its own (wall-clock loops), not in the loop's read (simulated
   /// time, deterministic).
   bool camera_thread = false;
@@ -104,6 +114,13 @@ class RunSession {
     return vision_ ? static_cast<control::RobotBackend&>(*vision_) : robot;
   }
 
+  /// The loop's thread, before the run's first tick and after its last: the emulator (if the
+  /// camera renders its plant) integrates the plant through the camera for the run, the camera's
+  /// frame clock starts at the plant's time; detach() hands the plant back to the emulator, so
+  /// that nothing points into the session after the run.
+  void attach();
+  void detach();
+
   /// Runs the session to its end on `runner` (blocking: the CLI's callers), which must drive
   /// backend_over() of the caller's backend. The policy is the runner's (set_safe_stop). With a
   /// watchdog, it is armed for the run and disarmed after.
@@ -119,6 +136,9 @@ class RunSession {
   std::unique_ptr<control::JointCamera> camera_;
   std::unique_ptr<control::CameraFeedback> vision_;
   std::string camera_description_;
+  hardware::PowerCubeEmulator* emulator_ = nullptr;
+  hardware::VirtualBus* bus_ = nullptr;
+  bool attached_ = false;
 };
 
 /// The sink every loop hands its samples to: a ring the loop pushes into without blocking or

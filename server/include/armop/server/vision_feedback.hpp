@@ -32,6 +32,7 @@ struct VisionFeedback {
 /// simulate). See control/camera_feedback.hpp.
 VisionFeedback make_vision_feedback(const Scene& scene, control::SimulatedRobot& robot,
                                     control::FeedbackMode mode, double max_period,
-                                    bool camera_thread = false);
+                                    bool camera_thread = false,
+                                    const control::CameraEncoders& encoders = {});
 
 }  // namespace armop

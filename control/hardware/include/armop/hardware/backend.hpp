@@ -98,6 +98,8 @@ class HardwareBackend {
   /// lock: the plant advances whenever a frame is sent, from any thread.
   const control::GroundTruth* truth() const { return plant_ ? &truth_ : nullptr; }
   PowerCubeEmulator* emulator() { return emulator_.get(); }
+  /// The emulated plant (emulated backend), else nullptr: what a synthetic camera renders.
+  control::SimulatedRobot* plant() { return plant_.get(); }
   VirtualBus* bus() { return bus_.get(); }
   const std::string& description() const { return description_; }
 

@@ -90,6 +90,12 @@ class PowerCubeEmulator final : public BusNode {
   double fault_time(std::size_t i) const { return faults_[i].fired_at; }
   long fault_frame(std::size_t i) const { return faults_[i].fired_frame; }
   control::SimulatedRobot& plant() { return plant_; }
+  /// What integrates the plant as bus time passes: the plant itself (nullptr), or a decorator
+  /// around it (the camera's, which keeps the true state at its exposures). Set it under the
+  /// bus's lock, between runs; it must outlive its use.
+  void set_integrator(control::PlantIntegrator* integrator) { integrator_ = integrator; }
+  /// The bus time at which the plant's time was 0 [s].
+  double start_time() const { return t_start_; }
 
  private:
   struct ActiveFault {
@@ -109,6 +115,7 @@ class PowerCubeEmulator final : public BusNode {
   Module* module_by_id(int id);
 
   control::SimulatedRobot& plant_;
+  control::PlantIntegrator* integrator_ = nullptr;
   RobotParams model_;
   HardwareConfig hw_;
   EmulatorOptions opt_;
