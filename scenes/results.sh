@@ -114,7 +114,8 @@ vrun() {  # vrun <label> <scene> <traj> <flags...>
   err=$(echo "$out" | sed -n 's/.*max \([0-9.]*\) mm, RMS \([0-9.]*\) mm.*/\1 \/ \2/p' | head -1)
   truth=$(echo "$out" | sed -n 's/.*true tool error.*: max \([0-9.]*\) mm, RMS \([0-9.]*\) mm.*/\1 \/ \2/p')
   dev=$(echo "$out" | sed -n 's/.*max |dalpha| \([0-9.]*\) deg, |dbeta| \([0-9.]*\) deg.*/\1 \/ \2/p')
-  printf '| %s | %s | %s | %s |\n' "$label" "${err:-failed}" "${truth:-failed}" "${dev:--}"
+  stop=$(echo "$out" | sed -n 's/.* \([0-9]*\) steps, STOPPED: \(.*\)$/, stopped after \1 steps: \2/p' | head -1)
+  printf '| %s | %s | %s%s | %s |\n' "$label" "${err:-failed}" "${truth:-failed}" "$stop" "${dev:--}"
 }
 vtable() {  # vtable <title> <scene> <traj> <predictions...>
   local title=$1 sc=$2 traj=$3; shift 3

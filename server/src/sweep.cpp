@@ -5,6 +5,7 @@
 #include <charconv>
 #include <cmath>
 #include <cstdio>
+#include <map>
 #include <mutex>
 #include <random>
 #include <sstream>
@@ -193,6 +194,7 @@ std::vector<SweepRow> run_sweep(const Scene& scene, const Trajectory& traj,
         row.constrained_steps = r.summary.constrained_steps;
         row.fallback_steps = r.summary.fallback_steps;
         row.completed = r.summary.completed;
+        row.stop_reason = r.summary.stop_reason;
         row.diverged =
             !row.completed || !std::isfinite(row.max_e_ee) || row.max_e_ee > kDivergedError;
       } catch (...) {
@@ -298,6 +300,15 @@ std::string sweep_summary(const std::vector<SweepRow>& rows) {
     diverged += r.diverged ? 1 : 0;
     if (r.max_e_ee > worst->max_e_ee || (r.diverged && !worst->diverged)) worst = &r;
   }
+  // Runs the scene's safe_stop: ended, by reason (merged rows know only that they stopped).
+  std::map<std::string, std::size_t> stops;
+  for (const SweepRow& r : rows) {
+    if (!r.completed) ++stops[r.stop_reason.empty() ? "stopped" : r.stop_reason];
+  }
+  std::string stopped;
+  for (const auto& [why, n] : stops) {
+    stopped += (stopped.empty() ? "" : "; ") + why + ": " + std::to_string(n);
+  }
   char buf[1024];
   const SweepPlant& p = worst->plant;
   std::snprintf(
@@ -315,7 +326,12 @@ std::string sweep_summary(const std::vector<SweepRow>& rows) {
       quantile(max_e, 1.0) * 1e3, quantile(rms_e, 0.5) * 1e3, diverged, p.index,
       worst->max_e_ee * 1e3, worst->diverged ? " (diverged)" : "", p.payload, p.friction_scale,
       p.motor_constant_scale, p.offset1_deg, p.offset2_deg, p.io_delay);
-  return buf;
+  std::string out = buf;
+  if (!stopped.empty()) {
+    // After the distribution, before the worst plant's snippet (which is pasted as it stands).
+    out.insert(out.find('\n'), "\nended by the scene's safe_stop: " + stopped);
+  }
+  return out;
 }
 
 }  // namespace armop

@@ -61,6 +61,9 @@ struct SweepRow {
   int constrained_steps = 0, fallback_steps = 0;
   bool completed = false;
   bool diverged = false;  ///< max error over kDivergedError, non-finite, or the run stopped
+  /// Why the scene's safe_stop: ended the run ("" when it completed; not in the CSV, whose
+  /// columns are a contract: a merged row has none).
+  std::string stop_reason;
 };
 
 /// A run whose tool error exceeds this has lost the arm [m].
