@@ -129,15 +129,24 @@ void LoopRunner::begin(RunProgram& program) {
 
 namespace {
 // Why a streak of controller fallbacks ended a run, from the last step's solver status.
-const char* fallback_reason(int qp_status) {
-  switch (static_cast<QpStatus>(qp_status)) {
+const char* fallback_reason(QpStatus qp_status) {
+  switch (qp_status) {
     case QpStatus::Infeasible:
       return "controller fallback streak: the QP was infeasible";
     case QpStatus::IterationLimit:
       return "controller fallback streak: the QP hit its iteration limit";
-    default:
-      return "controller fallback streak: the QP was rejected";
+    case QpStatus::InvalidDimensions:
+      return "controller fallback streak: the QP was rejected (invalid_dimensions)";
+    case QpStatus::NonFiniteInput:
+      return "controller fallback streak: the QP was rejected (non_finite_input)";
+    case QpStatus::HessianNotSymmetric:
+      return "controller fallback streak: the QP was rejected (hessian_not_symmetric)";
+    case QpStatus::HessianNotPositiveDefinite:
+      return "controller fallback streak: the QP was rejected (hessian_not_positive_definite)";
+    case QpStatus::Solved:
+      break;
   }
+  return "controller fallback streak: the QP was rejected";
 }
 }  // namespace
 
@@ -281,6 +290,7 @@ LoopStatus LoopRunner::tick(Controller* idle, const std::stop_token& stop) {
   row.solve_time = t_stepped - t_read;
   row.status = status;
   row.constrained = tick.constrained;
+  row.solved_qp = tick.solved_qp;
   row.qp_status = tick.qp_status;
   row.phase = seg.phase;
   row.k = run_k_;

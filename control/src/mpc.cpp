@@ -400,7 +400,8 @@ StepStatus MpcController::step(const JointState& meas, ControlTick& out) {
   out.t_build = t_built - t_estimated;
   out.t_solve = t_solved - t_built;
   out.iterations = solver_.iterations();
-  out.qp_status = static_cast<int>(status);
+  out.solved_qp = true;
+  out.qp_status = status;
   if (observer_ != nullptr) {
     observer_->on_qp(
         CondensedQp{k, H_, d_, F(), lbA(), ubA(), lb_, ub_, solver_.solution(), status});

@@ -68,6 +68,26 @@ std::string_view to_string(QpStatus status) noexcept {
   return "Unknown";
 }
 
+std::string_view outcome_name(QpStatus status) noexcept {
+  switch (status) {
+    case QpStatus::Solved:
+      return "solved";
+    case QpStatus::Infeasible:
+      return "infeasible";
+    case QpStatus::IterationLimit:
+      return "iteration_limit";
+    case QpStatus::InvalidDimensions:
+      return "invalid_dimensions";
+    case QpStatus::NonFiniteInput:
+      return "non_finite_input";
+    case QpStatus::HessianNotSymmetric:
+      return "hessian_not_symmetric";
+    case QpStatus::HessianNotPositiveDefinite:
+      return "hessian_not_positive_definite";
+  }
+  return "unknown";
+}
+
 QpSolver::QpSolver(Eigen::Index max_variables, Eigen::Index max_constraints, QpSettings settings)
     : max_n_(max_variables), max_m_(max_constraints), settings_(settings) {
   if (max_variables < 1) {

@@ -1,6 +1,8 @@
 // armop simulate at the level the operator touches it: flags, the log contract, the QP dump.
 #include <gtest/gtest.h>
 
+#include <sstream>
+
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -71,6 +73,31 @@ TEST(CliSimulate, PaperFrozenIsWorseThanTheDefaultAndFeedForwardFallsAway) {
   EXPECT_NE(ff.out.find("STOPPED: a joint limit is about to be crossed"), std::string::npos) << ff.out;
   EXPECT_LT(max_e_ee(a), max_e_ee(b));
   EXPECT_GT(max_e_ee(c), 0.1);
+}
+
+// The QP's answer by name, the run log's last column: every MPC step solved its QP on the default
+// plant; a controller without a QP says none.
+TEST(CliSimulate, TheRunLogNamesEachStepsQpOutcomeInItsLastColumn) {
+  const fs::path dir = test::scratch_dir("sim_qp_outcome");
+  const std::string traj = plan_scenario2(dir);
+  for (const std::string controller : {"mpc", "pid"}) {
+    const std::string log = (dir / (controller + ".csv")).string();
+    ASSERT_EQ(run_armop("simulate " + kScene + " --traj " + traj + " --controller " + controller +
+                            " --out " + log,
+                        dir)
+                  .exit_code,
+              0);
+    std::istringstream in(test::slurp(log));
+    std::string line;
+    std::getline(in, line);
+    ASSERT_EQ(line.substr(line.rfind(',') + 1), "qp_outcome");
+    int rows = 0;
+    while (std::getline(in, line)) {
+      EXPECT_EQ(line.substr(line.rfind(',') + 1), controller == "mpc" ? "solved" : "none") << line;
+      ++rows;
+    }
+    EXPECT_EQ(rows, 501);
+  }
 }
 
 TEST(CliSimulate, DumpQpWritesOneSolvedQpPerStep) {

@@ -113,14 +113,8 @@ class HttpApi : public ::testing::Test {
     return run;
   }
   json wait_for_end(const std::string& id) {
-    json run;
-    for (int i = 0; i < 1200; ++i) {
-      run = run_doc(id);
-      if (run.value("outcome", "running") != "running") return run;
-      std::this_thread::sleep_for(100ms);
-    }
-    ADD_FAILURE() << "run " << id << " did not end: " << run.dump();
-    return run;
+    auto c = client();
+    return test::wait_run_end(c, op_, id);
   }
 
   std::filesystem::path dir_;

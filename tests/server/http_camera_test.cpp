@@ -89,15 +89,8 @@ class HttpCamera : public ::testing::Test {
     return st;
   }
   json wait_for_end(const std::string& id) {
-    json run;
-    for (int i = 0; i < 1200; ++i) {
-      auto r = client().Get("/api/runs/" + id, op_);
-      if (r && r->status == 200) run = body_of(r);
-      if (run.value("outcome", "running") != "running") return run;
-      std::this_thread::sleep_for(100ms);
-    }
-    ADD_FAILURE() << "run " << id << " did not end: " << run.dump();
-    return run;
+    auto c = client();
+    return test::wait_run_end(c, op_, id);
   }
   std::string done_plan() {
     auto c = client();

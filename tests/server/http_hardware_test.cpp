@@ -80,15 +80,8 @@ class HttpHardware : public ::testing::Test {
     return r ? body_of(r).value("id", "") : "";
   }
   json wait_for_end(const std::string& id) {
-    json run;
-    for (int i = 0; i < 1200; ++i) {
-      auto r = client().Get("/api/runs/" + id, op_);
-      if (r && r->status == 200) run = body_of(r);
-      if (run.value("outcome", "running") != "running") return run;
-      std::this_thread::sleep_for(100ms);
-    }
-    ADD_FAILURE() << "run " << id << " did not end: " << run.dump();
-    return run;
+    auto c = client();
+    return test::wait_run_end(c, op_, id);
   }
   json samples(const std::string& id) {
     auto r = client().Get("/api/runs/" + id + "/samples?limit=100000", op_);

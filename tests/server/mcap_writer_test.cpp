@@ -528,7 +528,8 @@ std::vector<control::RunLogRow> sample_rows(std::size_t n) {
     r.solve_time = 1.234567e-5 * x;
     r.status = i == 5 ? control::StepStatus::Fallback : control::StepStatus::Ok;
     r.constrained = i % 2 == 1;
-    r.qp_status = static_cast<int>(i % 3);
+    r.qp_status = static_cast<control::QpStatus>(i % 3);
+    r.solved_qp = i % 4 != 0;
     r.lateness = 1e-6 * x;
     r.t_estimate = 1e-7 * x;
     r.t_build = 2e-7 * x;
@@ -624,7 +625,8 @@ TEST(McapRunLog, ChannelsCarryEveryRowWithFullPrecision) {
     EXPECT_EQ(co.at("solve_time_us").get<double>(), r.solve_time * 1e6);
     EXPECT_EQ(co.at("status").get<std::string>(), i == 5 ? "fallback" : "ok");
     EXPECT_EQ(co.at("constrained").get<bool>(), r.constrained);
-    EXPECT_EQ(co.at("qp_status").get<int>(), r.qp_status);
+    EXPECT_EQ(co.at("qp_status").get<int>(), static_cast<int>(r.qp_status));
+    EXPECT_EQ(co.at("qp_outcome").get<std::string>(), std::string(control::qp_outcome(r)));
     EXPECT_EQ(co.at("lateness_us").get<double>(), r.lateness * 1e6);
     EXPECT_EQ(co.at("estimate_us").get<double>(), r.t_estimate * 1e6);
     EXPECT_EQ(co.at("build_us").get<double>(), r.t_build * 1e6);

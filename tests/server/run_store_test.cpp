@@ -112,7 +112,8 @@ RunLogRow random_row(std::mt19937_64& rng, std::uint32_t k) {
   r.solve_time = d();
   r.status = static_cast<control::StepStatus>(rng() % 3);
   r.constrained = (rng() & 1) != 0;
-  r.qp_status = static_cast<int>(static_cast<std::uint32_t>(rng()));
+  r.qp_status = static_cast<control::QpStatus>(rng() % 7);
+  r.solved_qp = (rng() & 1) != 0;
   r.phase = static_cast<control::RunPhase>(rng() % 2);
   r.k = k;
   r.lateness = d();
@@ -146,6 +147,7 @@ void expect_same_row(const RunLogRow& a, const RunLogRow& b) {
   EXPECT_EQ(a.status, b.status);
   EXPECT_EQ(a.constrained, b.constrained);
   EXPECT_EQ(a.qp_status, b.qp_status);
+  EXPECT_EQ(a.solved_qp, b.solved_qp);
   EXPECT_EQ(a.phase, b.phase);
   EXPECT_EQ(a.k, b.k);
   same(a.lateness, b.lateness, "lateness");

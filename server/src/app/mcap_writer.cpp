@@ -457,6 +457,10 @@ std::string run_log_mcap(std::span<const control::RunLogRow> rows, const McapRun
                    {"status", "string", "controller step status"},
                    {"constrained", "boolean", "an input or state bound was active"},
                    {"qp_status", "integer", "QP solver status code"},
+                   {"qp_outcome", "string",
+                    "the QP's answer: solved, infeasible, iteration_limit, a rejected call "
+                    "(invalid_dimensions, non_finite_input, hessian_not_symmetric, "
+                    "hessian_not_positive_definite), or none (no QP this step)"},
                    {"lateness_us", "number", "wake-up later than the sample's deadline [us]"},
                    {"estimate_us", "number", "state estimation time [us]"},
                    {"build_us", "number", "QP build (condensing) time [us]"},
@@ -514,7 +518,8 @@ std::string run_log_mcap(std::span<const control::RunLogRow> rows, const McapRun
     s["solve_time_us"] = r.solve_time * 1e6;
     s["status"] = control::to_string(r.status);
     s["constrained"] = r.constrained;
-    s["qp_status"] = r.qp_status;
+    s["qp_status"] = static_cast<int>(r.qp_status);
+    s["qp_outcome"] = control::qp_outcome(r);
     s["lateness_us"] = r.lateness * 1e6;
     s["estimate_us"] = r.t_estimate * 1e6;
     s["build_us"] = r.t_build * 1e6;

@@ -180,14 +180,15 @@ json sample_row(const RunLogRow& r) {
                       r.solve_time * 1e6,
                       control::to_string(r.status),
                       r.constrained ? 1 : 0,
-                      r.qp_status,
+                      static_cast<int>(r.qp_status),
                       control::to_string(r.phase),
                       r.k,
                       r.lateness * 1e6,
                       r.t_estimate * 1e6,
                       r.t_build * 1e6,
                       r.t_solve * 1e6,
-                      r.t_io * 1e6});
+                      r.t_io * 1e6,
+                      control::qp_outcome(r)});
 }
 
 json samples_json(const std::string& run_id, std::uint32_t from,

@@ -34,7 +34,8 @@ constexpr int kSchemaVersion = 1;
 //   offset  0: 23 x f64  t, q_des[2], qd_des[2], q[2], qd[2], u[2], u_ff[2], q_true[2], e_ee,
 //                        e_ee_true, solve_time, lateness, t_estimate, t_build, t_solve, t_io
 //   offset 184: i32 iterations, i32 qp_status, u32 k
-//   offset 196: u8 status, u8 constrained, u8 phase, u8 zero (padding)
+//   offset 196: u8 status, u8 constrained, u8 phase, u8 no_qp (1: the step solved no QP; the
+//               padding byte of earlier versions, 0, so their rows read as QP steps)
 // Changing it means a new schema version.
 constexpr std::size_t kRecordBytes = 200;
 
@@ -69,7 +70,7 @@ void encode_row(const control::RunLogRow& r, unsigned char* out) {
   out[196] = static_cast<unsigned char>(r.status);
   out[197] = r.constrained ? 1 : 0;
   out[198] = static_cast<unsigned char>(r.phase);
-  out[199] = 0;
+  out[199] = r.solved_qp ? 0 : 1;
 }
 
 // Returns false for bytes no encode_row() could have written (a damaged database).
@@ -93,10 +94,13 @@ bool decode_row(const unsigned char* in, control::RunLogRow& r) {
   r.t_solve = d[21];
   r.t_io = d[22];
   r.iterations = static_cast<int>(get_u32(in + 184));
-  r.qp_status = static_cast<int>(get_u32(in + 188));
+  const std::uint32_t qp = get_u32(in + 188);
+  r.qp_status = static_cast<control::QpStatus>(qp);
+  r.solved_qp = in[199] == 0;
   r.k = get_u32(in + 192);
   if (in[196] > static_cast<unsigned char>(control::StepStatus::Error) || in[197] > 1 ||
-      in[198] > static_cast<unsigned char>(control::RunPhase::Trajectory) || in[199] != 0) {
+      in[198] > static_cast<unsigned char>(control::RunPhase::Trajectory) || in[199] > 1 ||
+      qp > static_cast<std::uint32_t>(control::QpStatus::HessianNotPositiveDefinite)) {
     return false;
   }
   r.status = static_cast<control::StepStatus>(in[196]);

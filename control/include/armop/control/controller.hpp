@@ -6,6 +6,7 @@
 // the phase times of a step.
 #include <cstddef>
 
+#include "armop/control/qp_status.hpp"
 #include "armop/control/robot.hpp"
 
 namespace armop::control {
@@ -25,7 +26,8 @@ struct ControlTick {
   int iterations = 0;        ///< optimiser iterations (0 for controllers without one)
   double solve_time = 0.0;   ///< wall time of the step's computation [s]
   bool constrained = false;  ///< an input or state constraint is active in the applied move
-  int qp_status = 0;         ///< solver status code, controller-specific (0 = solved / n.a.)
+  bool solved_qp = false;    ///< the step solved a QP (the MPC); qp_status is its answer
+  QpStatus qp_status = QpStatus::Solved;
   /// Phase durations of the step [s], when the loop lent a StepClock (else 0): state estimation,
   /// QP build (condensing) and QP solve. Controllers without these phases leave them 0.
   double t_estimate = 0.0, t_build = 0.0, t_solve = 0.0;

@@ -4,6 +4,7 @@
 #include <cstdint>
 #include <span>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "armop/control/controller.hpp"
@@ -28,7 +29,8 @@ struct RunLogRow {
   double solve_time = 0.0;  ///< controller step time measured by the loop [s]
   StepStatus status = StepStatus::Ok;
   bool constrained = false;
-  int qp_status = 0;
+  bool solved_qp = false;                 ///< the controller solved a QP this step
+  QpStatus qp_status = QpStatus::Solved;  ///< its answer (CSV: the code, and qp_outcome)
   // Appended with the operator server (after the original columns in the CSV).
   RunPhase phase = RunPhase::Trajectory;
   std::uint32_t k = 0;             ///< sample index within the run, approach first
@@ -82,6 +84,10 @@ class RunMetrics {
   std::vector<double> solve_times_;
   mutable std::vector<double> sorted_;
 };
+
+/// The QP's answer in words (qp_status' outcome_name()), "none" for a step that solved no QP
+/// (feed-forward, PID): the CSV's last column qp_outcome, the MCAP field and the API's.
+std::string_view qp_outcome(const RunLogRow& row);
 
 /// The CSV header of a run log; starts with the contract columns
 /// t,q1_des,q2_des,qd1_des,qd2_des,q1,q2,qd1,qd2,u1,u2,u1_ff,u2_ff,e_ee
