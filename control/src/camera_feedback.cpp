@@ -254,9 +254,17 @@ void CameraFeedback::publish_truth(const JointState& s) {
   published_until_ = s.t;
 }
 
-void CameraFeedback::publish_ahead() {
+void CameraFeedback::publish_ahead(const Vec2& u) {
   shadow_ = robot_;  // a fixed-size copy (no allocation), the input just applied included
-  const double t_ahead = robot_.time() + cfg_.loop_period;
+  // Through the modules the input reaches the plant only when its frames have crossed the bus
+  // (a few ms from now): the copy takes it now, or it would run a whole period on the last one.
+  if (&encoders_backend_ != &robot_) (void)shadow_.apply_currents(u);
+  // Up to the next tick's reading: one period after this tick's. Through the modules the plant
+  // has meanwhile been integrated over the bus's I/O, so its time now would overshoot the next
+  // read, and the frame rendered for it would be one the loop cannot read yet (frames then came
+  // a whole period late, 26 ms old).
+  const double t_ahead =
+      std::max(robot_.time(), (have_read_ ? last_read_t_ : robot_.time()) + cfg_.loop_period);
   const double half = 0.5 * cfg_.timing.exposure;
   for (std::int64_t e = next_event_;; ++e) {
     const double t_event = frame_mid(e / 3) + static_cast<double>(e % 3 - 1) * half;
@@ -277,6 +285,7 @@ void CameraFeedback::publish_ahead() {
 
 void CameraFeedback::restart() {
   t0_ = robot_.time();
+  have_read_ = false;
   truth_.clear();
   encoders_.clear();
   offset_.reset();
@@ -411,6 +420,8 @@ RobotStatus CameraFeedback::read_state(JointState& out) {
   const RobotStatus s = encoders_backend_.read_state(enc);
   if (s != RobotStatus::Ok) return s;
   enc.t -= encoder_time_offset_;  // on the plant's (the frames') clock
+  last_read_t_ = enc.t;
+  have_read_ = true;
   encoders_.push(enc);
   bool lost = false;
   bool waiting = false;  // camera thread: no measurement yet since the run began
@@ -502,7 +513,7 @@ RobotStatus CameraFeedback::read_state(JointState& out) {
 
 RobotStatus CameraFeedback::apply_currents(const Vec2& u) {
   const RobotStatus s = encoders_backend_.apply_currents(u);
-  if (s == RobotStatus::Ok && cfg_.camera_thread) publish_ahead();
+  if (s == RobotStatus::Ok && cfg_.camera_thread) publish_ahead(u);
   return s;
 }
 

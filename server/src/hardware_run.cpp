@@ -229,11 +229,16 @@ RunResult run_on_backend(const Scene& scene, const Trajectory& planned, const Ru
   result.summary = control::finish_summary(metrics, st, result.reason.c_str());
   if (const control::CameraFeedback* v = session.camera_backend()) {
     const control::CameraFeedbackStats& c = v->stats();
-    char line[200];
-    std::snprintf(line, sizeof line, "camera: %llu frames measured, %llu lost%s%s",
+    char line[320];
+    constexpr double deg = 180.0 / M_PI;
+    std::snprintf(line, sizeof line,
+                  "camera: %llu frames measured, %llu lost%s%s, %llu held; oldest frame %.1f ms "
+                  "when read; camera vs truth max %.3f / %.3f deg",
                   static_cast<unsigned long long>(c.frames),
                   static_cast<unsigned long long>(c.lost), c.lost > 0 ? ": " : "",
-                  c.last_lost_reason);
+                  c.last_lost_reason, static_cast<unsigned long long>(c.held),
+                  c.max_frame_age * 1e3, c.max_abs_camera_error[0] * deg,
+                  c.max_abs_camera_error[1] * deg);
     result.notes.emplace_back(line);
   }
   if (hw) {

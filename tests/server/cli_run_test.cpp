@@ -192,6 +192,24 @@ TEST_F(CliRun, CameraFeedbackThroughTheEmulatedModulesTracksAsTheSimulationDoes)
   EXPECT_NE(r.err.find("--feedback"), std::string::npos) << r.err;
 }
 
+// The same in wall-clock time, where the run's camera renders on a thread of its own from the
+// plant's truth published one period ahead: through the modules that period must end at the next
+// tick's reading, not a bus I/O later (then every frame came a period late and scenario 2 ended at
+// the joint-limit guard, 355 mm off).
+TEST_F(CliRun, VisionThroughTheEmulatedModulesInWallClockTimeTracksScenario2) {
+  const std::string emu = (dir / "emu-wall.csv").string();
+  const CliResult e = run_armop("run --traj " + traj + " --backend emulated --feedback vision --out " + emu, dir);
+#if defined(__SANITIZE_THREAD__) || defined(__SANITIZE_ADDRESS__)
+  // tests/sanitize.sh: the camera thread renders several times slower; the threads' interplay is
+  // what is checked there, the tracking in the plain build.
+  EXPECT_TRUE(e.exit_code == 0 || e.exit_code == 1) << e.err;
+#else
+  ASSERT_EQ(e.exit_code, 0) << e.out << e.err;
+  EXPECT_NE(e.out.find("on its own thread"), std::string::npos) << e.out;
+  EXPECT_LT(max_col(read_log(emu), "e_ee_true"), 5e-3);
+#endif
+}
+
 TEST_F(CliRun, AnInjectedFaultEndsTheRunWithItsNameAndTheLogUpToIt) {
   const std::string out = (dir / "log.csv").string();
   const CliResult r = run_armop("run --traj " + traj +

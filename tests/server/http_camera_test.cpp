@@ -351,7 +351,8 @@ TEST_F(HttpCamera, CameraFeedbackRunsOnTheEmulatedModulesAndTheNextEncoderRunIsU
       continue;
     }
     EXPECT_EQ(ended.value("outcome", ""), "completed") << ended.dump();
-    EXPECT_LT(ended["metrics"]["max_e_ee_true"].get<double>(), 0.02) << ended.dump();
+    // Within 5 mm through the camera too (a frame a period late once made it 24-355 mm).
+    EXPECT_LT(ended["metrics"]["max_e_ee_true"].get<double>(), 0.005) << ended.dump();
   }
 }
 

@@ -309,7 +309,7 @@ class CameraFeedback final : public RobotBackend, public GroundTruth, public Pla
   bool take_camera_thread_shots(double t_now, bool& lost);
   void notify_camera();
   // camera_thread: the plant's truth up to one loop period ahead, from a copy of the plant.
-  void publish_ahead();
+  void publish_ahead(const Vec2& u);
   void publish_truth(const JointState& s);
 
   // The camera thread's side (camera_thread): messages from the loop, measurements back.
@@ -360,6 +360,8 @@ class CameraFeedback final : public RobotBackend, public GroundTruth, public Pla
   bool pending_notify_ = false;  // loop side: something was pushed since the last wake-up
   SimulatedRobot shadow_;        // loop side: the plant copied and integrated ahead
   double published_until_ = 0.0;  // loop side: the newest truth the camera has [s]
+  double last_read_t_ = 0.0;      // loop side: the last reading's time (the plant's clock) [s]
+  bool have_read_ = false;
   // The camera thread's own state (only it touches these after construction).
   StateHistory cam_truth_, cam_hints_;
   std::uint64_t cam_epoch_ = 0;
