@@ -22,6 +22,8 @@ const char* to_string(ErrorKind kind) {
       return "cancelled";
     case ErrorKind::Unavailable:
       return "unavailable";
+    case ErrorKind::Internal:
+      return "internal";
   }
   return "unknown";
 }

@@ -29,6 +29,8 @@
 #include <stop_token>
 #include <thread>
 
+#include <spdlog/spdlog.h>
+
 #include "armop/control/baselines.hpp"
 #include "armop/control/loop.hpp"
 #include "armop/control/simulated_robot.hpp"
@@ -1334,7 +1336,11 @@ json error_json(const std::exception& e) {
   if (dynamic_cast<const ConfigError*>(&e) != nullptr) {
     return json{{"error", e.what()}, {"kind", "invalid_input"}, {"field", ""}};
   }
-  return json{{"error", e.what()}, {"kind", "invalid_request"}, {"field", ""}};
+  // Not the request's fault: an unexpected exception is internal (500) everywhere; its words go to
+  // the log, not to the client.
+  spdlog::error("plan: unexpected failure: {}", e.what());
+  return json{{"error", "internal error while planning"}, {"kind", to_string(ErrorKind::Internal)},
+              {"field", ""}};
 }
 
 }  // namespace

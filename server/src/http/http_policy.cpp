@@ -126,6 +126,7 @@ int status_of(ErrorKind kind) {
     case ErrorKind::TooLarge:
       return 413;
     case ErrorKind::Io:
+    case ErrorKind::Internal:
       return 500;
     // 503, not 429: a full plan queue is the server's capacity, shared by every operator, not
     // one client's request rate; the same request succeeds once the planner has caught up, which

@@ -322,7 +322,7 @@ void HttpServer::Impl::configure() {
           spdlog::error("http {} {}: unknown exception", req.method, req.path);
         }
         res.headers.erase("EXCEPTION_WHAT");
-        send_error(res, 500, "internal", "internal server error");
+        send_error(res, 500, to_string(ErrorKind::Internal), "internal server error");
       });
   // The path only: the query may hold a stream token, and tokens are never logged.
   server.set_logger([](const httplib::Request& req, const httplib::Response& res) {

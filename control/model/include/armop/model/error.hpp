@@ -21,6 +21,9 @@ enum class ErrorKind {
   /// the server cannot take more of this now (a bounded queue is full); the same request may
   /// succeed later (CLI 1, HTTP 503 with Retry-After)
   Unavailable,
+  /// not the caller's doing: an unexpected exception (a bug, memory exhausted) (CLI 1, HTTP 500;
+  /// the details go to the log, the answer says only this)
+  Internal,
 };
 
 const char* to_string(ErrorKind kind);
