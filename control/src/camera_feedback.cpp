@@ -320,6 +320,14 @@ void CameraFeedback::restart() {
 }
 
 void CameraFeedback::advance(double dt) {
+  // Only the loop's thread (the one that reads the state) keeps the truth and feeds the camera
+  // thread: the emulated modules' plant also moves when another thread sends on their bus (the
+  // loop watchdog's HALT), and the history and the ring to the camera thread are the loop's.
+  const std::thread::id reader = reader_thread_.load(std::memory_order_relaxed);
+  if (reader != std::thread::id() && reader != std::this_thread::get_id()) {
+    robot_.advance(dt);
+    return;
+  }
   const double t_end = robot_.time() + std::max(dt, 0.0);
   const double half = 0.5 * cfg_.timing.exposure;
   for (;;) {
