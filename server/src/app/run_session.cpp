@@ -186,7 +186,10 @@ void SampleRecorder::writer_main() {
     }
     if (also_) any = also_() || any;
     if (finished && !any) break;
-    if (!any) std::this_thread::sleep_for(std::chrono::microseconds(200));
+    // Simulated time waits for room in the ring: drain it promptly. A live loop never waits (its
+    // ring holds seconds of samples), so the writer wakes ten times less, leaving the CPU to the
+    // loop and to the processes beside it (an emulator over socketcand).
+    if (!any) std::this_thread::sleep_for(std::chrono::microseconds(sink_.waits() ? 200 : 2000));
   }
 }
 

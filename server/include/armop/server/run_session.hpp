@@ -150,6 +150,7 @@ class RingSink final : public control::SampleSink {
       : ring_(ring), wait_(wait_when_full) {}
   bool on_sample(const control::RunLogRow& row) override;
   void set_watchdog(hardware::LoopWatchdog* w) { watchdog_ = w; }
+  bool waits() const { return wait_; }
 
  private:
   control::SpscRing<control::RunLogRow>& ring_;
