@@ -80,13 +80,13 @@ std::string to_run_log_csv_line(const RunLogRow& r) {
   const int n = std::snprintf(
       buf, sizeof buf,
       "%.6f,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,"
-      "%.9g,%d,%.3f,%s,%d,%d,%s,%u,%.3f,%.3f,%.3f,%.3f,%.3f,%s\n",
+      "%.9g,%d,%.3f,%s,%d,%d,%s,%u,%.3f,%.3f,%.3f,%.3f,%.3f,%.*s\n",
       r.t, r.q_des[0], r.q_des[1], r.qd_des[0], r.qd_des[1], r.q[0], r.q[1], r.qd[0], r.qd[1],
       r.u[0], r.u[1], r.u_ff[0], r.u_ff[1], r.e_ee, r.q_true[0], r.q_true[1], r.e_ee_true,
       r.iterations, r.solve_time * 1e6, to_string(r.status), r.constrained ? 1 : 0,
       static_cast<int>(r.qp_status), to_string(r.phase), static_cast<unsigned>(r.k),
       r.lateness * 1e6, r.t_estimate * 1e6, r.t_build * 1e6, r.t_solve * 1e6, r.t_io * 1e6,
-      qp_outcome(r).data());
+      static_cast<int>(qp_outcome(r).size()), qp_outcome(r).data());
   return std::string(buf, static_cast<std::size_t>(std::max(n, 0)));
 }
 

@@ -145,20 +145,21 @@ RunResult run_on_backend(const Scene& scene, const Trajectory& planned, const Ru
   control::RobotBackend& robot = session.backend_over(*backend.robot);
   const control::GroundTruth* truth = backend.truth;
   control::LoopClock* clock = backend.clock;
-  // Camera feedback: the decorator is the plant the clock advances.
   std::unique_ptr<control::LoopClock> camera_clock;
-  if (control::CameraFeedback* v = backend.sim ? session.camera_backend() : nullptr) {
-    if (req.virtual_time) {
-      camera_clock = std::make_unique<control::SimulatedClock>(*v, session.dt());
-    } else {
-      camera_clock = std::make_unique<control::WallClock>(*v, session.dt());
-    }
-    clock = camera_clock.get();
-    truth = v;
-  }
   if (control::CameraFeedback* v = session.camera_backend()) {
     result.backend += std::string(", ") + control::to_string(mode) + " feedback through the " +
                       session.camera_description();
+    // On the simulated plant the decorator is the plant the clock advances (the emulated
+    // modules' emulator advances it through the decorator on the bus's clock instead).
+    if (backend.sim) {
+      if (req.virtual_time) {
+        camera_clock = std::make_unique<control::SimulatedClock>(*v, session.dt());
+      } else {
+        camera_clock = std::make_unique<control::WallClock>(*v, session.dt());
+      }
+      clock = camera_clock.get();
+      truth = v;
+    }
   }
   const std::size_t total = session.total_samples();
 

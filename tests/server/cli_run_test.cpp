@@ -72,11 +72,13 @@ double rms_tool_distance(const Log& x, const Log& y) {
   return n > 0 ? std::sqrt(sum / static_cast<double>(n)) : 0.0;
 }
 
-double max_e(const Log& l) {
+double max_col(const Log& l, const std::string& c) {
   double m = 0.0;
-  for (std::size_t r = 0; r < l.rows.size(); ++r) m = std::max(m, l.col(r, "e_ee"));
+  for (std::size_t r = 0; r < l.rows.size(); ++r) m = std::max(m, l.col(r, c));
   return m;
 }
+
+double max_e(const Log& l) { return max_col(l, "e_ee"); }
 
 class CliRun : public ::testing::Test {
  protected:
@@ -84,6 +86,24 @@ class CliRun : public ::testing::Test {
     dir = scratch_dir(::testing::UnitTest::GetInstance()->current_test_info()->name());
     traj = (dir / "s2.csv").string();
     ASSERT_EQ(run_armop("plan --from 0.6,0.2 --to 0.0,1.0636 --duration 10 --out " + traj, dir).exit_code, 0);
+  }
+  // armop run with `run_flags` and armop simulate of the same trajectory and feedback: the run's
+  // answer and both logs (the run must exit 0, the simulation too).
+  struct Beside {
+    CliResult run;
+    Log run_log, sim_log;
+  };
+  Beside run_beside_simulate(const std::string& run_flags, const std::string& feedback) {
+    const std::string run = (dir / ("run-" + feedback + ".csv")).string();
+    const std::string sim = (dir / ("sim-" + feedback + ".csv")).string();
+    Beside b;
+    b.run = run_armop("run --traj " + traj + " " + run_flags + " --feedback " + feedback + " --out " + run, dir);
+    EXPECT_EQ(b.run.exit_code, 0) << b.run.out << b.run.err;
+    const CliResult s = run_armop("simulate --traj " + traj + " --feedback " + feedback + " --out " + sim, dir);
+    EXPECT_EQ(s.exit_code, 0) << s.err;
+    b.run_log = read_log(run);
+    b.sim_log = read_log(sim);
+    return b;
   }
   std::filesystem::path dir;
   std::string traj;
@@ -136,15 +156,9 @@ TEST_F(CliRun, Scenario2ThroughTheEmulatedModulesMatchesTheInProcessSimulation) 
 TEST_F(CliRun, RunOnTheSimulatedClockGivesTheSamplesOfSimulateForEveryFeedback) {
   for (const std::string feedback : {"encoder", "vision"}) {
     SCOPED_TRACE(feedback);
-    const std::string run = (dir / ("run-" + feedback + ".csv")).string();
-    const std::string sim = (dir / ("sim-" + feedback + ".csv")).string();
-    const CliResult r = run_armop("run --traj " + traj + " --backend sim --virtual-time --feedback " +
-                                      feedback + " --out " + run,
-                                  dir);
-    ASSERT_EQ(r.exit_code, 0) << r.err;
-    const CliResult s = run_armop("simulate --traj " + traj + " --feedback " + feedback + " --out " + sim, dir);
-    ASSERT_EQ(s.exit_code, 0) << s.err;
-    const Log lr = read_log(run), ls = read_log(sim);
+    const Beside b = run_beside_simulate("--backend sim --virtual-time", feedback);
+    ASSERT_EQ(b.run.exit_code, 0);
+    const Log &lr = b.run_log, &ls = b.sim_log;
     ASSERT_EQ(lr.header, ls.header);
     ASSERT_EQ(lr.rows.size(), ls.rows.size());
     for (const char* c : {"t", "q1", "q2", "qd1", "qd2", "u1", "u2", "q1_true", "q2_true", "e_ee"}) {
@@ -155,12 +169,6 @@ TEST_F(CliRun, RunOnTheSimulatedClockGivesTheSamplesOfSimulateForEveryFeedback) 
   }
 }
 
-double max_col(const Log& l, const std::string& c) {
-  double m = 0.0;
-  for (std::size_t r = 0; r < l.rows.size(); ++r) m = std::max(m, l.col(r, c));
-  return m;
-}
-
 // The paper's experiment on the modules: the MPC closed through the camera. On the emulated
 // modules the synthetic camera renders their plant; the loop reads and commands them over the
 // bus. The true tool error stays within 1 mm of the in-process simulation's through the same
@@ -168,18 +176,13 @@ double max_col(const Log& l, const std::string& c) {
 TEST_F(CliRun, CameraFeedbackThroughTheEmulatedModulesTracksAsTheSimulationDoes) {
   for (const std::string feedback : {"vision", "fused"}) {
     SCOPED_TRACE(feedback);
-    const std::string emu = (dir / ("emu-" + feedback + ".csv")).string();
-    const std::string sim = (dir / ("sim-" + feedback + ".csv")).string();
-    const CliResult e = run_armop("run --traj " + traj + " --backend emulated --virtual-time --feedback " +
-                                      feedback + " --out " + emu,
-                                  dir);
-    ASSERT_EQ(e.exit_code, 0) << e.out << e.err;
+    const Beside b = run_beside_simulate("--backend emulated --virtual-time", feedback);
+    const CliResult& e = b.run;
+    ASSERT_EQ(e.exit_code, 0);
     EXPECT_NE(e.out.find(feedback + " feedback through the synthetic camera"), std::string::npos) << e.out;
     EXPECT_NE(e.out.find("completed after 501 samples"), std::string::npos) << e.out;
     EXPECT_NE(e.out.find(", 0 lost"), std::string::npos) << e.out;
-    const CliResult s = run_armop("simulate --traj " + traj + " --feedback " + feedback + " --out " + sim, dir);
-    ASSERT_EQ(s.exit_code, 0) << s.err;
-    const Log le = read_log(emu), ls = read_log(sim);
+    const Log &le = b.run_log, &ls = b.sim_log;
     ASSERT_EQ(le.rows.size(), ls.rows.size());
     EXPECT_LT(max_col(le, "e_ee_true"), 5e-3);
     EXPECT_LT(std::abs(max_col(le, "e_ee_true") - max_col(ls, "e_ee_true")), 1e-3);

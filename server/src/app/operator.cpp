@@ -8,11 +8,7 @@
 //  * callers (HTTP handlers): prepare runs (trajectory, controllers; allocation happens here) and
 //    hand them to the loop through a single-slot mailbox; read the snapshot; query the store.
 #include "armop/server/operator.hpp"
-#include "armop/server/run_session.hpp"
 
-#include <pthread.h>
-#include <sched.h>
-#include <sys/prctl.h>
 
 #include <algorithm>
 #include <array>
@@ -48,10 +44,10 @@
 #include "armop/server/hardware_run.hpp"
 #include "armop/server/mcap_writer.hpp"
 #include "armop/server/planning.hpp"
+#include "armop/server/run_session.hpp"
 #include "armop/server/run_store.hpp"
 #include "armop/server/simulation.hpp"
 #include "feedback_switch.hpp"
-#include "armop/server/vision_feedback.hpp"
 
 namespace armop {
 namespace {
@@ -287,10 +283,10 @@ struct ActiveRun {
   std::string id, plan_id;
   /// What the loop executes (program, controllers, camera feedback), prepared off the loop.
   std::unique_ptr<RunSession> session;
+  double dt() const { return session->dt(); }
+  std::size_t total_samples() const { return session->total_samples(); }
+  double duration() const { return static_cast<double>(total_samples()) * dt(); }  // [s]
   std::stop_source stop;
-  std::size_t total_samples = 0;
-  double duration = 0.0;  // of the whole program [s]
-  double dt = 0.02;
   std::int64_t started_ms = 0;
   /// Wall clock [ns since the epoch] when the loop ran the first sample; sample k ran at about
   /// loop_start_ns + k dt + its lateness. Set by the loop thread (reading a clock neither blocks
@@ -834,7 +830,7 @@ void Operator::Impl::loop_main() {
           // writer reads its statistics.
           feedback_switch->use(run->session->camera_backend());
           run->session->attach();
-          if (run->dt != clock.period()) runner.retime(run->dt);
+          if (run->dt() != clock.period()) runner.retime(run->dt());
           runner.begin(run->session->program());
         }
       }
@@ -866,7 +862,7 @@ void Operator::Impl::loop_main() {
       }
     }
     if (run != nullptr && loop_stall.duration > 0.0 && !loop_stall.done &&
-        static_cast<double>(runner.run_samples()) * run->dt >= loop_stall.after) {
+        static_cast<double>(runner.run_samples()) * run->dt() >= loop_stall.after) {
       loop_stall.done = true;
       // The injected fault (--fault loop-stall): the loop thread is off the CPU for a while.
       std::this_thread::sleep_for(std::chrono::duration<double>(loop_stall.duration));
@@ -1006,7 +1002,7 @@ void Operator::Impl::flush(ActiveRun* run, std::vector<RunLogRow>& rows, control
   json ev = samples_json(run->id, rows.front().k, rows);
   // For latency figures: when the run's first sample ran and when this batch left the server.
   ev["t0_ns"] = run->loop_start_ns.load(std::memory_order_acquire);
-  ev["dt"] = run->dt;
+  ev["dt"] = run->dt();
   ev["published_ns"] = wall_ns();
   hub.publish("samples", ev.dump());
   rows.clear();
@@ -1469,12 +1465,8 @@ std::unique_ptr<ActiveRun> Operator::Impl::prepare_run(const json& j) {
   // camera renders its true state at each exposure, published to the run's camera thread.
   SessionCamera camera = session_camera(backend);
   camera.camera_thread = true;  // the loop never renders
-  camera.unavailable = "feedback '" + feedback +
-                       "' needs the simulated backend (armop serve --backend sim); this server "
-                       "drives the " + backend.description;
   run->session = std::make_unique<RunSession>(scene, planned, choice, q_now, camera);
   const RunSession& session = *run->session;
-  run->dt = session.dt();
   run->settings = json{{"controller", session.controller_description()},
                        {"kind", kind},
                        {"dt", session.dt()},
@@ -1484,11 +1476,9 @@ std::unique_ptr<ActiveRun> Operator::Impl::prepare_run(const json& j) {
   if (choice.horizon) run->settings["horizon"] = *choice.horizon;
   if (!session.warnings().empty()) run->settings["warnings"] = session.warnings();
   if (session.camera_backend()) run->settings["camera"] = session.camera_description();
-  run->total_samples = session.total_samples();
-  run->duration = static_cast<double>(run->total_samples) * run->dt;
   // Room for the stop sequence's currents (the loop allocates nothing): the policy's ticks.
   const double stop_duration = scene.safe_stop.policy.duration;
-  const auto stop_ticks = static_cast<std::size_t>(std::ceil(stop_duration / run->dt - 1e-9));
+  const auto stop_ticks = static_cast<std::size_t>(std::ceil(stop_duration / run->dt() - 1e-9));
   run->stop_currents.assign(std::max<std::size_t>(stop_ticks, 1) + 1, Vec2::Zero());
   return run;
 }
@@ -1517,15 +1507,15 @@ json Operator::Impl::status_doc() const {
     }
     if (current) {
       const double k = v[StateSnapshot::RUN_K];
-      const double total = static_cast<double>(std::max<std::size_t>(current->total_samples, 1));
+      const double total = static_cast<double>(std::max<std::size_t>(current->total_samples(), 1));
       run_doc = json{{"id", current->id},
                      {"plan_id", current->plan_id},
                      {"phase", v[StateSnapshot::PHASE] == 0.0 ? "approach" : "trajectory"},
                      {"k", static_cast<std::uint64_t>(k)},
-                     {"samples", current->total_samples},
+                     {"samples", current->total_samples()},
                      {"progress", std::min(1.0, k / total)},
-                     {"elapsed", k * current->dt},
-                     {"duration", current->duration},
+                     {"elapsed", k * current->dt()},
+                     {"duration", current->duration()},
                      {"feedback", current->settings.value("feedback", "encoder")},
                      {"e_ee", last_e_live.load(std::memory_order_relaxed)},
                      {"max_e_ee", max_e_live.load(std::memory_order_relaxed)}};
@@ -1921,8 +1911,8 @@ std::string Operator::start_run(const nlohmann::json& request) {
                             {"event", "started"},
                             {"plan_id", handed->plan_id},
                             {"settings", handed->settings},
-                            {"samples", handed->total_samples},
-                            {"dt", handed->dt}}
+                            {"samples", handed->total_samples()},
+                            {"dt", handed->dt()}}
                            .dump());
   return id;
 }

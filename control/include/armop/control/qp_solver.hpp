@@ -35,8 +35,6 @@
 
 namespace armop::control {
 
-
-
 // Which side of a bound or general constraint is in the working set.
 enum class QpActivity : std::int8_t {
   Inactive,
