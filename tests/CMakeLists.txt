@@ -53,6 +53,10 @@ foreach(src IN LISTS server_tests)
   target_compile_definitions(server_${name} PRIVATE ARMOP_EXE="$<TARGET_FILE:armop>")
 endforeach()
 
+# The HTTP edge's requests and documents (server/src/http/), tested without a server.
+target_include_directories(server_api_documents_test PRIVATE ${PROJECT_SOURCE_DIR}/server/src/http)
+target_link_libraries(server_api_documents_test PRIVATE nlohmann_json::nlohmann_json)
+
 # --- server_http_api_test (owner: http) ---
 # It talks to `armop serve` through httplib::Client: it needs httplib's compile definitions (they
 # change the client's layout) and library.

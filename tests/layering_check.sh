@@ -27,5 +27,20 @@ check control/model hardware
 hits=$(grep -rn --include='*.hpp' --include='*.cpp' -E '#include [<"]armop/(planner|vision|server)/' \
   "$root/control" 2>/dev/null)
 if [ -n "$hits" ]; then echo "layering violation: control must not include planner/vision/server:"; echo "$hits"; status=1; fi
+# The operator server's JSON is written and read at its edge (server/src/http/: requests.hpp,
+# documents.hpp); the services below it work on typed requests and results. Files whose format
+# is JSON are the exceptions: the MCAP log's JSON channels, the tokens file, `armop simulate
+# --dump-qp`'s lines.
+hits=$(grep -ln 'nlohmann' "$root"/server/src/app/* "$root"/server/include/armop/server/* \
+  "$root"/server/src/*.cpp 2>/dev/null | grep -v -E '/(mcap_writer|tokens|simulation)\.cpp$')
+if [ -n "$hits" ]; then
+  echo "layering violation: JSON outside server/src/http/ (use its requests/documents):"
+  echo "$hits"
+  status=1
+fi
+# The edge sits on the services; of it, the services use only the documents they store and stream.
+hits=$(grep -rn -E '#include "(\.\./http/)?(http_server|http_policy|connection_gate|requests)\.hpp"' \
+  "$root/server/src/app" 2>/dev/null)
+if [ -n "$hits" ]; then echo "layering violation: server/src/app must not include the HTTP layer:"; echo "$hits"; status=1; fi
 [ $status -eq 0 ] && echo "layering ok"
 exit $status

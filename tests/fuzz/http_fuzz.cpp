@@ -69,8 +69,8 @@ struct Harness {
     const bool sweep = ++inputs % 100 == 0;
     if (status != 202 && !sweep) return;
     for (const auto& p : op->plans()) {
-      const std::string st = p.value("status", "");
-      const std::string id = p.value("id", "");
+      const std::string& st = p.status;
+      const std::string& id = p.id;
       try {
         if (st == "queued" || st == "running") op->cancel_plan(id);
       } catch (const armop::Error&) {  // finished meanwhile
@@ -79,19 +79,19 @@ struct Harness {
     if (!sweep) return;
     for (const auto& r : op->runs()) {
       try {
-        op->delete_run(r.value("id", ""));
+        op->delete_run(r.id);
       } catch (const armop::Error&) {  // still active
       }
     }
     for (const auto& p : op->plans()) {
       try {
-        op->delete_plan(p.value("id", ""));
+        op->delete_plan(p.id);
       } catch (const armop::Error&) {  // still running
       }
     }
     for (const auto& p : op->paths()) {
       try {
-        op->delete_path(p.value("id", ""));
+        op->delete_path(p.id);
       } catch (const armop::Error&) {
       }
     }

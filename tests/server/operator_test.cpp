@@ -4,6 +4,7 @@
 #include "armop/server/operator.hpp"
 
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 
 #include <chrono>
 #include <sstream>
@@ -21,20 +22,30 @@ namespace {
 using nlohmann::json;
 namespace fs = std::filesystem;
 
-json wait_for(const std::function<json()>& get, const std::function<bool(const json&)>& done,
-              double timeout_s) {
+// Polls get() until done(answer) or the timeout (a failure, with the last answer).
+template <class Get, class Done>
+auto wait_for(Get get, Done done, double timeout_s) {
   const auto t0 = std::chrono::steady_clock::now();
-  json j = get();
-  while (!done(j)) {
+  auto v = get();
+  while (!done(v)) {
     if (std::chrono::steady_clock::now() - t0 > std::chrono::duration<double>(timeout_s)) {
-      ADD_FAILURE() << "timed out waiting; last answer " << j.dump();
-      return j;
+      ADD_FAILURE() << "timed out waiting";
+      return v;
     }
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    j = get();
+    v = get();
   }
-  return j;
+  return v;
 }
+
+RunSubmission run_of(const std::string& plan_id) {
+  RunSubmission r;
+  r.plan_id = plan_id;
+  return r;
+}
+
+json metrics_of(const StoredRun& r) { return json::parse(r.metrics_json); }
+json settings_of(const StoredRun& r) { return json::parse(r.settings_json); }
 
 struct OperatorFixture : ::testing::Test {
   fs::path dir = test::scratch_dir(
@@ -42,30 +53,37 @@ struct OperatorFixture : ::testing::Test {
   Operator op{OperatorOptions{test::source_path("scenes/powercube-2dof/scene.yaml"),
                               (dir / "data").string(), "simulated", {}}};
 
-  std::string done_plan(const json& request) {
+  std::string done_plan(const PlanSubmission& request) {
     const std::string id = op.submit_plan(request);
-    const json p = wait_for(
+    const PlanRecord p = wait_for(
         [&] { return op.plan(id); },
-        [](const json& j) { return j["status"] != "queued" && j["status"] != "running"; }, 30);
-    EXPECT_EQ(p["status"], "done") << p.dump();
+        [](const PlanRecord& r) { return r.stored.status != "queued" && r.stored.status != "running"; },
+        30);
+    EXPECT_EQ(p.stored.status, "done") << p.stored.result_json;
     return id;
   }
-  json finished_run(const std::string& id, double timeout_s) {
+  StoredRun finished_run(const std::string& id, double timeout_s) {
     return wait_for([&] { return op.run(id); },
-                    [](const json& j) { return j["outcome"] != "running"; }, timeout_s);
+                    [](const StoredRun& r) { return r.outcome != "running"; }, timeout_s);
   }
 };
 
 // A short move away from the rest pose: the arm is elsewhere, so the run approaches first.
-const json kShortMove = {{"from", {0.55, 0.45}}, {"to", {0.45, 0.55}}, {"duration", 1.0}};
+PlanSubmission short_move() {
+  PlanSubmission p;
+  p.request.from = Vec2(0.55, 0.45);
+  p.request.to = Vec2(0.45, 0.55);
+  p.request.duration = 1.0;
+  return p;
+}
 
 TEST_F(OperatorFixture, ARunAwayFromTheArmApproachesFirstAndTheArmHoldsItsEndPoseAfterwards) {
-  EXPECT_EQ(op.status()["robot"]["mode"], "holding");
-  const std::string plan = done_plan(kShortMove);
-  const std::string id = op.start_run({{"plan_id", plan}});
-  const json run = finished_run(id, 30);
-  ASSERT_EQ(run["outcome"], "completed") << run.dump();
-  EXPECT_TRUE(run["settings"]["approach"].get<bool>());
+  EXPECT_EQ(op.status().mode, RobotMode::Holding);
+  const std::string plan = done_plan(short_move());
+  const std::string id = op.start_run(run_of(plan));
+  const StoredRun run = finished_run(id, 30);
+  ASSERT_EQ(run.outcome, "completed") << run.stop_reason;
+  EXPECT_TRUE(settings_of(run)["approach"].get<bool>());
 
   const Trajectory traj = parse_trajectory_csv(op.plan_csv(plan), "plan");
   const std::string csv = op.run_csv(id);
@@ -92,43 +110,42 @@ TEST_F(OperatorFixture, ARunAwayFromTheArmApproachesFirstAndTheArmHoldsItsEndPos
   }
   EXPECT_GT(approach, 10u);
   EXPECT_EQ(trajectory, traj.samples.size());
-  EXPECT_EQ(run["samples"].get<std::size_t>(), approach + trajectory);
+  EXPECT_EQ(static_cast<std::size_t>(run.samples), approach + trajectory);
   // The metrics are the trajectory's: one per trajectory sample, millimetre tracking.
-  EXPECT_EQ(run["metrics"]["steps"].get<std::size_t>(), trajectory);
-  EXPECT_LT(run["metrics"]["max_e_ee"].get<double>(), 0.005);
+  const json metrics = metrics_of(run);
+  EXPECT_EQ(metrics["steps"].get<std::size_t>(), trajectory);
+  EXPECT_LT(metrics["max_e_ee"].get<double>(), 0.005);
 
   // The robot lives on: it holds the plan's end pose while nothing runs.
   std::this_thread::sleep_for(std::chrono::milliseconds(500));
-  const json st = op.status();
-  EXPECT_EQ(st["robot"]["mode"], "holding");
-  EXPECT_TRUE(st["run"].is_null());
-  const Vec2 tool(st["robot"]["tool"][0].get<double>(), st["robot"]["tool"][1].get<double>());
-  EXPECT_LT((tool - Vec2(0.45, 0.55)).norm(), 0.005) << st.dump();
+  const StatusReport st = op.status();
+  EXPECT_EQ(st.mode, RobotMode::Holding);
+  EXPECT_FALSE(st.run.has_value());
+  EXPECT_LT((st.tool - Vec2(0.45, 0.55)).norm(), 0.005) << status_line(st);
 }
 
 TEST_F(OperatorFixture, AStopBrakesTheArmAndTheNextRunReleasesItAndStartsOver) {
-  const std::string plan = done_plan(kShortMove);
-  const std::string first = op.start_run({{"plan_id", plan}});
-  EXPECT_THROW((void)op.start_run({{"plan_id", plan}}), Error);  // one run at a time
+  const std::string plan = done_plan(short_move());
+  const std::string first = op.start_run(run_of(plan));
+  EXPECT_THROW((void)op.start_run(run_of(plan)), Error);  // one run at a time
   std::this_thread::sleep_for(std::chrono::milliseconds(300));
   EXPECT_TRUE(op.stop_all());
-  const json stopped = finished_run(first, 10);
-  EXPECT_EQ(stopped["outcome"], "stopped");
-  EXPECT_EQ(stopped["stop_reason"], "stopped by request");
+  const StoredRun stopped = finished_run(first, 10);
+  EXPECT_EQ(stopped.outcome, "stopped");
+  EXPECT_EQ(stopped.stop_reason, "stopped by request");
   EXPECT_FALSE(op.stop_all());  // idempotent: nothing moves any more
   EXPECT_FALSE(op.stop_run(first));
-  wait_for([&] { return op.status(); },
-           [](const json& j) { return j["robot"]["mode"] == "braked"; }, 5);
+  wait_for([&] { return op.status().mode; }, [](RobotMode m) { return m == RobotMode::Braked; }, 5);
 
-  const std::string second = op.start_run({{"plan_id", plan}});
-  const json run = finished_run(second, 30);
-  EXPECT_EQ(run["outcome"], "completed") << run.dump();
-  EXPECT_EQ(op.status()["robot"]["mode"], "holding");
+  const std::string second = op.start_run(run_of(plan));
+  const StoredRun run = finished_run(second, 30);
+  EXPECT_EQ(run.outcome, "completed") << run.stop_reason;
+  EXPECT_EQ(op.status().mode, RobotMode::Holding);
   EXPECT_EQ(op.runs().size(), 2u);
 }
 
 TEST_F(OperatorFixture, BadRunRequestsChangeNothing) {
-  auto kind_of = [&](const json& request) {
+  auto kind_of = [&](const RunSubmission& request) {
     try {
       (void)op.start_run(request);
     } catch (const Error& e) {
@@ -136,27 +153,46 @@ TEST_F(OperatorFixture, BadRunRequestsChangeNothing) {
     }
     return ErrorKind::Io;  // not refused: the test fails below
   };
-  EXPECT_EQ(kind_of({{"plan_id", "plan_000000000000"}}), ErrorKind::NotFound);
-  EXPECT_EQ(kind_of({{"plan_id", "../../etc/passwd"}}), ErrorKind::NotFound);
-  EXPECT_EQ(kind_of({{"plan_id", 12}}), ErrorKind::InvalidRequest);
-  const std::string plan = done_plan(kShortMove);
-  EXPECT_EQ(kind_of({{"plan_id", plan}, {"controller", "lqr"}}), ErrorKind::InvalidRequest);
-  EXPECT_EQ(kind_of({{"plan_id", plan}, {"controller", "pid"}, {"horizon", 5}}),
-            ErrorKind::InvalidRequest);
-  EXPECT_EQ(kind_of({{"plan_id", plan}, {"dt", 0.03}}), ErrorKind::InvalidRequest);
-  EXPECT_EQ(kind_of({{"plan_id", plan}, {"speed", 2}}), ErrorKind::InvalidRequest);
+  EXPECT_EQ(kind_of(run_of("plan_000000000000")), ErrorKind::NotFound);
+  EXPECT_EQ(kind_of(run_of("../../etc/passwd")), ErrorKind::NotFound);
+  const std::string plan = done_plan(short_move());
+  RunSubmission r = run_of(plan);
+  r.choice.controller = "lqr";
+  EXPECT_EQ(kind_of(r), ErrorKind::InvalidRequest);
+  r = run_of(plan);
+  r.choice.controller = "pid";
+  r.choice.horizon = 5;
+  EXPECT_EQ(kind_of(r), ErrorKind::InvalidRequest);
+  r = run_of(plan);
+  r.choice.dt = 0.03;  // not a multiple of the plan's 20 ms
+  EXPECT_EQ(kind_of(r), ErrorKind::InvalidRequest);
+  r = run_of(plan);
+  r.choice.feedback = "sonar";
+  EXPECT_EQ(kind_of(r), ErrorKind::InvalidRequest);
   EXPECT_TRUE(op.runs().empty());
-  EXPECT_EQ(op.status()["robot"]["mode"], "holding");
+  EXPECT_EQ(op.status().mode, RobotMode::Holding);
+}
+
+TEST_F(OperatorFixture, ABadPlanSubmissionStoresNothing) {
+  PlanSubmission p = short_move();
+  p.path_id = "path_000000000000";
+  EXPECT_THROW((void)op.submit_plan(p), Error);  // no such path (and both sources)
+  p = PlanSubmission{};
+  p.candidate = "#1";  // a candidate needs its path
+  EXPECT_THROW((void)op.submit_plan(p), Error);
+  p = PlanSubmission{};  // no source at all
+  EXPECT_THROW((void)op.submit_plan(p), Error);
+  EXPECT_TRUE(op.plans().empty());
 }
 
 TEST_F(OperatorFixture, ShutdownMidRunStopsTheRobotAndRecordsTheRunStopped) {
-  const std::string plan = done_plan(kShortMove);
-  const std::string id = op.start_run({{"plan_id", plan}});
+  const std::string plan = done_plan(short_move());
+  const std::string id = op.start_run(run_of(plan));
   std::this_thread::sleep_for(std::chrono::milliseconds(200));
   op.shutdown();
-  const json run = op.run(id);
-  EXPECT_EQ(run["outcome"], "stopped");
-  EXPECT_GT(run["samples"].get<int>(), 0);
+  const StoredRun run = op.run(id);
+  EXPECT_EQ(run.outcome, "stopped");
+  EXPECT_GT(run.samples, 0);
   op.shutdown();  // idempotent
 }
 

@@ -398,14 +398,19 @@ test('browser on the emulated backend: backend, module states in words, reset an
         for (const feedback of ['vision', 'encoder']) {
           const run = await call('POST', '/api/runs', { plan_id: plan.id, feedback });
           const r = await ended(run.id);
-          out.push([run.id, r.outcome, r.stop_reason || '']);
+          out.push([run.id, r.outcome, r.stop_reason || '', (r.metrics || {}).max_e_ee]);
         }
         return out;
       });
       // Under the sanitizers the camera thread renders several times slower and the vision run may
       // end in a safe stop (with its reason); the encoder run after it must complete either way.
       assert.ok(ids[0][1] === 'completed' || (ids[0][1] === 'stopped' && ids[0][2] !== ''), `${ids[0]}`);
-      assert.equal(ids[1][1], 'completed', `${ids[1]}`);
+      // The encoder run after it completes. Under the sanitizers the loop may also stall past the
+      // emulated modules' 100 ms communication watchdog (CI's ASan stage saw it): the modules then
+      // fault the run, saying so. Either way it tracks (a state left over from the vision run made
+      // the next encoder run flail, hundreds of millimetres off, before issue 19).
+      assert.ok(ids[1][1] === 'completed' || (ids[1][1] === 'faulted' && /communication error \(watchdog\)/.test(ids[1][2])), `${ids[1]}`);
+      assert.ok(Number(ids[1][3]) < 0.02, `the encoder run after the vision run is ${ids[1][3]} m off: ${ids[1]}`);
       await page.click('#view-history');
       const row = page.locator(`#history-table tbody tr[data-run="${ids[0][0]}"]`);
       await row.locator('.feedback[data-feedback="vision"]').waitFor({ timeout: 20000 });

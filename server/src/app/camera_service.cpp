@@ -18,7 +18,6 @@
 namespace armop {
 namespace {
 
-using nlohmann::json;
 using SteadyClock = std::chrono::steady_clock;
 
 double seconds_since(SteadyClock::time_point t0) {
@@ -130,8 +129,6 @@ std::unique_ptr<vision::CameraSource> open_device(const std::string& spec,
   }
 }
 
-json vec2_json(const Vec2& v) { return json::array({v[0], v[1]}); }
-
 // A token for the API (vision::to_string says it in words).
 const char* status_token(vision::MeasureStatus s) {
   switch (s) {
@@ -242,47 +239,34 @@ void CameraService::stop() {
   if (impl_->thread.joinable()) impl_->thread.join();
 }
 
-json CameraService::status() const {
+CameraReport CameraService::status() const {
   const Impl& s = *impl_;
   std::lock_guard<std::mutex> lock(s.mutex);
   const vision::VisionMeasurement& m = s.measurement;
-  json doc{{"source", s.spec},
-           {"description", s.description},
-           {"width", s.latest.empty() ? s.setup.model.intrinsics.width : s.latest.cols},
-           {"height", s.latest.empty() ? s.setup.model.intrinsics.height : s.latest.rows},
-           {"frames", s.frames},
-           {"lost", s.lost},
-           {"frame_rate", s.interval.any && s.interval.value > 0 ? 1.0 / s.interval.value : 0.0},
-           {"last_error", s.last_error}};
-  if (s.frames == 0) {
-    doc["measurement"] = nullptr;
-    doc["times"] = nullptr;
-    return doc;
-  }
-  json markers = json::array();
+  CameraReport r;
+  r.source = s.spec;
+  r.description = s.description;
+  r.width = s.latest.empty() ? s.setup.model.intrinsics.width : s.latest.cols;
+  r.height = s.latest.empty() ? s.setup.model.intrinsics.height : s.latest.rows;
+  r.frames = s.frames;
+  r.lost = s.lost;
+  r.frame_rate = s.interval.any && s.interval.value > 0 ? 1.0 / s.interval.value : 0.0;
+  r.last_error = s.last_error;
+  if (s.frames == 0) return r;
+  CameraReport::Measurement& mm = r.measurement.emplace();
+  mm.status = status_token(m.status);
+  mm.ok = m.ok();
+  mm.reason = s.reason;
+  mm.t = s.frame_t;
+  if (m.ok()) mm.q = m.q;
+  mm.tracked = m.tracked;
+  mm.residual = m.residual;
   for (std::size_t i = 0; i < 3; ++i) {
-    markers.push_back({{"found", m.found[i]},
-                       {"pixel", m.found[i] ? vec2_json(m.pixels[i]) : json(nullptr)}});
+    if (m.found[i]) mm.markers[i] = m.pixels[i];
   }
-  doc["measurement"] = {{"status", status_token(m.status)},
-                        {"ok", m.ok()},
-                        {"reason", s.reason},
-                        {"t", s.frame_t},
-                        {"q", m.ok() ? vec2_json(m.q) : json(nullptr)},
-                        {"tracked", m.tracked},
-                        {"residual", m.residual},
-                        {"markers", std::move(markers)}};
-  const double processing =
-      s.threshold.value + s.morphology.value + s.centroids.value + s.pose.value;
-  doc["times"] = {{"acquire", s.acquire.value},
-                  {"convert", s.convert.value},
-                  {"threshold", s.threshold.value},
-                  {"morphology", s.morphology.value},
-                  {"centroids", s.centroids.value},
-                  {"pose", s.pose.value},
-                  {"acquisition", s.acquire.value + s.convert.value},
-                  {"processing", processing}};
-  return doc;
+  r.times = CameraReport::Times{s.acquire.value,   s.convert.value,   s.threshold.value,
+                                s.morphology.value, s.centroids.value, s.pose.value};
+  return r;
 }
 
 std::optional<std::string> CameraService::snapshot_jpeg(bool annotate) const {

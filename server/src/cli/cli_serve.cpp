@@ -141,11 +141,10 @@ int run_serve(const ServeArgs& a) {
     std::printf("armop serve: listening on %s port %d; Ctrl-C stops the robot and the server\n",
                 a.bind.c_str(), port);
     if (unlocked.empty()) std::printf("armop serve: memory locked (mlockall, as pages are touched)\n");
-    std::printf("armop serve: backend %s\n",
-                op.status()["backend"]["description"].get<std::string>().c_str());
-    const nlohmann::json camera = op.status()["camera"];
+    const StatusReport status = op.status();
+    std::printf("armop serve: backend %s\n", status.backend_description.c_str());
     std::printf("armop serve: camera %s\n",
-                camera.is_null() ? "none" : camera["description"].get<std::string>().c_str());
+                status.camera ? status.camera->description.c_str() : "none");
     std::fflush(stdout);
     if (!is_loopback_address(a.bind)) {
       std::fprintf(stderr,

@@ -30,13 +30,16 @@
 #include "armop/server/event_hub.hpp"
 #include "armop/web/assets.hpp"
 #include "connection_gate.hpp"
+#include "documents.hpp"
 #include "http_policy.hpp"
+#include "requests.hpp"
 
 namespace armop {
 
 namespace {
 
 using nlohmann::json;
+using namespace http;
 using Clock = std::chrono::steady_clock;
 
 constexpr const char* kJson = "application/json";
@@ -234,6 +237,7 @@ class MemoryStream : public httplib::Stream {
 
 struct HttpServer::Impl {
   Operator& op;
+  const json scene_doc;  // GET /api/scene: the scene does not change while the server runs
   const AccessTokens& tokens;
   HttpOptions options;
   Listener server;
@@ -249,7 +253,7 @@ struct HttpServer::Impl {
   std::unique_ptr<http::ConnectionGate> gate;
 
   Impl(Operator& o, const AccessTokens& t, HttpOptions opts)
-      : op(o), tokens(t), options(std::move(opts)) {
+      : op(o), scene_doc(scene_document(o.scene())), tokens(t), options(std::move(opts)) {
     build_routes();
     configure();
   }
@@ -360,7 +364,7 @@ void HttpServer::Impl::build_routes() {
                     {"role", r.role == Role::Operator ? "operator" : "viewer"},
                     {"endpoints", endpoint_list()}});
        }},
-      {"GET", "/api/status", V, none, [this](Request& r) { send_json(r.res, 200, op.status()); }},
+      {"GET", "/api/status", V, none, [this](Request& r) { send_json(r.res, 200, status_document(op.status())); }},
       {"GET", "/api/camera/snapshot.jpg", V, none,
        [this](Request& r) {
          const std::string a = r.http.has_param("annotate") ? r.http.get_param_value("annotate") : "0";
@@ -378,7 +382,7 @@ void HttpServer::Impl::build_routes() {
        }},
       {"GET", "/api/events", V, none, [this](Request& r) { events(r); }},
       {"GET", "/api/scene", V, none,
-       [this](Request& r) { send_json(r.res, 200, op.scene_json()); }},
+       [this](Request& r) { send_json(r.res, 200, scene_doc); }},
       {"GET", "/api/scene/template.svg", V, none,
        [this, text](Request& r) { text(r, op.template_svg(), "image/svg+xml", "template.svg"); }},
 
@@ -387,11 +391,11 @@ void HttpServer::Impl::build_routes() {
          std::string name =
              r.http.has_param("name") ? r.http.get_param_value("name") : r.upload_name;
          if (name.empty()) name = "drawing.svg";
-         send_json(r.res, 201, op.add_path(r.body, name));
+         send_json(r.res, 201, path_document(op.add_path(r.body, name)));
        }},
-      {"GET", "/api/paths", V, none, [this](Request& r) { send_json(r.res, 200, op.paths()); }},
+      {"GET", "/api/paths", V, none, [this](Request& r) { send_json(r.res, 200, paths_document(op.paths())); }},
       {"GET", "/api/paths/{path}", V, none,
-       [this](Request& r) { send_json(r.res, 200, op.path(r.id())); }},
+       [this](Request& r) { send_json(r.res, 200, path_document(op.path(r.id()))); }},
       {"DELETE", "/api/paths/{path}", O, none,
        [this](Request& r) {
          op.delete_path(r.id());
@@ -400,11 +404,11 @@ void HttpServer::Impl::build_routes() {
 
       {"POST", "/api/plans", O, js,
        [this](Request& r) {
-         send_json(r.res, 202, {{"id", op.submit_plan(r.json_body())}});
+         send_json(r.res, 202, {{"id", op.submit_plan(plan_submission(r.json_body()))}});
        }},
-      {"GET", "/api/plans", V, none, [this](Request& r) { send_json(r.res, 200, op.plans()); }},
+      {"GET", "/api/plans", V, none, [this](Request& r) { send_json(r.res, 200, plans_document(op.plans())); }},
       {"GET", "/api/plans/{plan}", V, none,
-       [this](Request& r) { send_json(r.res, 200, op.plan(r.id())); }},
+       [this](Request& r) { send_json(r.res, 200, plan_document(op.plan(r.id()))); }},
       {"GET", "/api/plans/{plan}/trajectory.csv", V, none,
        [this, text](Request& r) {
          text(r, op.plan_csv(r.id()), "text/csv; charset=utf-8", r.id() + ".csv");
@@ -422,7 +426,7 @@ void HttpServer::Impl::build_routes() {
 
       {"POST", "/api/runs", O, js,
        [this](Request& r) {
-         send_json(r.res, 201, {{"id", op.start_run(r.json_body())}});
+         send_json(r.res, 201, {{"id", op.start_run(run_submission(r.json_body()))}});
        }},
       {"POST", "/api/stop", V, none,
        [this](Request& r) {
@@ -432,9 +436,9 @@ void HttpServer::Impl::build_routes() {
        [this](Request& r) {
          send_json(r.res, 200, {{"stopping", op.stop_run(r.id())}});
        }},
-      {"GET", "/api/runs", V, none, [this](Request& r) { send_json(r.res, 200, op.runs()); }},
+      {"GET", "/api/runs", V, none, [this](Request& r) { send_json(r.res, 200, runs_document(op.runs())); }},
       {"GET", "/api/runs/{run}", V, none,
-       [this](Request& r) { send_json(r.res, 200, op.run(r.id())); }},
+       [this](Request& r) { send_json(r.res, 200, run_document(op.run(r.id()))); }},
       {"GET", "/api/runs/{run}/samples", V, none,
        [this](Request& r) {
          const std::size_t from = parse_count(r.http, "from", 0);
@@ -443,7 +447,8 @@ void HttpServer::Impl::build_routes() {
          if (from > std::numeric_limits<std::uint32_t>::max()) {
            throw Error(ErrorKind::InvalidRequest, "from", "from is beyond any run's length");
          }
-         send_json(r.res, 200, op.run_samples(r.id(), static_cast<std::uint32_t>(from), limit));
+         const auto f = static_cast<std::uint32_t>(from);
+         send_json(r.res, 200, samples_document(r.id(), f, op.run_samples(r.id(), f, limit)));
        }},
       {"GET", "/api/runs/{run}/log.csv", V, none,
        [this, text](Request& r) {
@@ -465,9 +470,9 @@ void HttpServer::Impl::build_routes() {
          send_json(r.res, 200, {{"cleared", true}});
        }},
       {"POST", "/api/modules/{module}/reset", O, none,
-       [this](Request& r) { send_json(r.res, 200, op.reset_module(std::stoi(r.id()))); }},
+       [this](Request& r) { send_json(r.res, 200, module_document(op.reset_module(std::stoi(r.id())))); }},
       {"POST", "/api/modules/{module}/home", O, none,
-       [this](Request& r) { send_json(r.res, 200, op.home_module(std::stoi(r.id()))); }},
+       [this](Request& r) { send_json(r.res, 200, module_document(op.home_module(std::stoi(r.id())))); }},
   };
 }
 
@@ -601,7 +606,7 @@ void HttpServer::Impl::events(Request& r) {
     return;
   }
   const json hello = {{"role", r.role == Role::Operator ? "operator" : "viewer"},
-                      {"status", op.status()}};
+                      {"status", status_document(op.status())}};
   stream->pending = "retry: 2000\n" + sse_event("hello", dump(hello), nullptr);
 
   r.res.status = 200;

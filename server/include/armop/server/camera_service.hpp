@@ -10,7 +10,8 @@
 // Thread safety: every public member may be called from any thread.
 #include <functional>
 #include <memory>
-#include <nlohmann/json.hpp>
+#include <array>
+#include <cstdint>
 #include <optional>
 #include <string>
 
@@ -27,6 +28,32 @@ struct ArmTruth {
 };
 /// Must not block: it reads the loop's published state.
 using ArmTruthReader = std::function<ArmTruth()>;
+
+/// The status' camera block as data (server/src/http/documents.cpp writes it).
+struct CameraReport {
+  std::string source, description;
+  int width = 0, height = 0;
+  std::uint64_t frames = 0, lost = 0;
+  double frame_rate = 0;  ///< [1/s], 0 before two frames
+  std::string last_error;
+  /// The newest frame's measurement (none before the first frame).
+  struct Measurement {
+    const char* status = "";  ///< a token: ok | marker_lost | ...
+    bool ok = false;
+    std::string reason;
+    double t = 0;
+    std::optional<Vec2> q;  ///< the measured angles, when ok
+    bool tracked = false;
+    double residual = 0;
+    std::array<std::optional<Vec2>, 3> markers;  ///< pixel of each marker found
+  };
+  std::optional<Measurement> measurement;
+  /// Mean per-stage times [s] over the recent frames (none before the first frame).
+  struct Times {
+    double acquire = 0, convert = 0, threshold = 0, morphology = 0, centroids = 0, pose = 0;
+  };
+  std::optional<Times> times;
+};
 
 struct CameraServiceOptions {
   /// synthetic | v4l2:DEV | aravis:NAME | file:GLOB | gst:PIPELINE
@@ -54,7 +81,7 @@ class CameraService {
 
   /// The status' camera block: source, image size, frame rate, frames, the last measurement
   /// (angles, marker pixels, status) and the per-stage image processing times.
-  nlohmann::json status() const;
+  CameraReport status() const;
 
   /// The newest frame as JPEG; with `annotate` the detected markers, the measured skeleton and
   /// angles drawn on it (vision::annotate). nullopt before the first frame.
