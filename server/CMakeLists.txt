@@ -1,7 +1,13 @@
-# armop_app: scene loading, the commands as library calls (plan, simulate, ...), the operator
-# server's services (src/app/) and its HTTP front end (src/http/), results as data.
-# armop: the thin CLI front end over armop_app (src/cli/).
-file(GLOB ARMOP_APP_SOURCES CONFIGURE_DEPENDS src/*.cpp src/app/*.cpp src/http/*.cpp)
+# armop_app, in rooms with one-way arrows (tests/layering_check.sh; headers in include/armop/server):
+#   src/scene/     the scene and what is composed from it (obstacles, the camera feedback's parts)
+#   src/commands/  the commands as library calls (plan, simulate, run, sweep, template) and the
+#                  one RunSession they and the server run a trajectory with
+#   src/services/  the operator server's services (robot loop, plans, camera, store, live events,
+#                  MCAP, tokens) behind the Operator facade
+#   src/http/      the HTTP edge: routes, the connection gate, requests and documents (its JSON)
+# armop: the thin CLI front end over armop_app (src/cli/: flags and printing).
+file(GLOB ARMOP_APP_SOURCES CONFIGURE_DEPENDS src/scene/*.cpp src/commands/*.cpp
+     src/services/*.cpp src/http/*.cpp)
 add_library(armop_app ${ARMOP_APP_SOURCES})
 target_include_directories(armop_app PUBLIC include)
 target_link_libraries(armop_app

@@ -372,7 +372,7 @@ std::vector<std::vector<Vec2>> slab_cross_section(const TriangleMesh& mesh, doub
 
 // --- FCL ------------------------------------------------------------------------------------
 
-struct CollisionWorld::Impl {
+struct CollisionWorld::FclScene {
   std::vector<std::shared_ptr<fcl::CollisionObjectd>> objects;
   /// Per obstacle: an axis-aligned box, whose distance to a part's axis is exact from its bounds.
   std::vector<bool> exact_box;
@@ -382,7 +382,7 @@ struct CollisionWorld::Impl {
 
 CollisionWorld::CollisionWorld(const RobotParams& robot, const ArmCollisionGeometry& arm,
                                std::vector<Obstacle> obstacles)
-    : robot_(robot), arm_(arm), obstacles_(std::move(obstacles)), impl_(std::make_unique<Impl>()) {
+    : robot_(robot), arm_(arm), obstacles_(std::move(obstacles)), impl_(std::make_unique<FclScene>()) {
   arm_.validate();
   for (const Obstacle& o : obstacles_) {
     std::shared_ptr<fcl::CollisionGeometryd> geom;

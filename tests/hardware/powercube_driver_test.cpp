@@ -10,6 +10,7 @@
 #include "armop/control/baselines.hpp"
 #include "armop/control/loop.hpp"
 #include "armop/hardware/backend.hpp"
+#include "armop/control/watchdog.hpp"
 #include "armop/hardware/emulator.hpp"
 #include "armop/hardware/powercube_driver.hpp"
 #include "armop/hardware/powercube_protocol.hpp"
@@ -267,7 +268,7 @@ TEST(LoopWatchdog, HaltsTheModulesWhenTheLoopStopsTicking) {
   ASSERT_EQ(rig.driver.read_state(js), control::RobotStatus::Ok);
   ASSERT_EQ(rig.driver.apply_currents(Vec2::Zero()), control::RobotStatus::Ok);
   {
-    LoopWatchdog dog(0.05, [&] { rig.driver.watchdog_halt(); });
+    control::LoopWatchdog dog(0.05, [&] { rig.driver.watchdog_halt(); });
     dog.arm();
     for (int i = 0; i < 200 && !dog.fired(); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(5));
     EXPECT_TRUE(dog.fired());

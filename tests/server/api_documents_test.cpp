@@ -26,7 +26,7 @@ std::string field_of(const std::function<void()>& f) {
 }
 
 TEST(ApiRequests, APlanBodyBecomesTheTypedRequestAndKeepsItsDocument) {
-  const json body = {{"from", {0.6, 0.2}}, {"to", {0.0, 1.0}}, {"duration", 3},
+  const json body = {{"from", {0.6, 0.2}}, {"to", {0.0, 1.0}},  {"duration", 3},
                      {"elbow", "down"},    {"tolerance_mm", 2}, {"time_scale", 1.5}};
   const PlanSubmission s = http::plan_submission(body);
   ASSERT_TRUE(s.request.from && s.request.to && s.request.duration && s.request.elbow);
@@ -67,9 +67,12 @@ TEST(ApiRequests, AMalformedPlanBodyIsRefusedNamingTheField) {
 }
 
 TEST(ApiRequests, ARunBodyBecomesTheTypedRequestOrIsRefusedNamingTheField) {
-  const RunSubmission r = http::run_submission(
-      {{"plan_id", "plan_0123456789ab"}, {"controller", "mpc"}, {"prediction", "frozen"},
-       {"feedback", "vision"}, {"dt", 0.04}, {"horizon", 8}});
+  const RunSubmission r = http::run_submission({{"plan_id", "plan_0123456789ab"},
+                                                {"controller", "mpc"},
+                                                {"prediction", "frozen"},
+                                                {"feedback", "vision"},
+                                                {"dt", 0.04},
+                                                {"horizon", 8}});
   EXPECT_EQ(r.plan_id, "plan_0123456789ab");
   EXPECT_EQ(r.choice.controller, "mpc");
   EXPECT_EQ(r.choice.prediction, control::Prediction::Frozen);
@@ -83,7 +86,9 @@ TEST(ApiRequests, ARunBodyBecomesTheTypedRequestOrIsRefusedNamingTheField) {
   EXPECT_EQ(field_of([] { http::run_submission({{"plan_id", "p"}, {"horizon", 0}}); }), "horizon");
   // The values of controller and feedback are the run's to check, as for armop run.
   EXPECT_EQ(http::run_submission({{"plan_id", "p"}, {"feedback", "x"}}).choice.feedback, "x");
-  EXPECT_EQ(field_of([] { http::run_submission({{"plan_id", "p"}, {"feedback", 1}}); }),
+  EXPECT_EQ(field_of([] {
+              http::run_submission({{"plan_id", "p"}, {"feedback", 1}});
+            }),
             "feedback");
 }
 

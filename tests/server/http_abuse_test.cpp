@@ -59,19 +59,6 @@ class HttpAbuse : public ::testing::Test {
     ADD_FAILURE() << "plan " << id << " did not finish";
     return "";
   }
-  json wait_run(const std::string& id, bool ended) {
-    json run;
-    for (int i = 0; i < 1200; ++i) {
-      run = get("/api/runs/" + id);
-      const bool is_over = run.value("outcome", "running") != "running";
-      if (ended ? is_over : run.value("samples", 0) > 0 || is_over) return run;
-      std::this_thread::sleep_for(100ms);
-    }
-    ADD_FAILURE() << "run " << id << (ended ? " did not end: " : " stored no samples: ")
-                  << run.dump();
-    return run;
-  }
-
   /// Starts a run while `abuse` is on, stops it, and checks that Stop was answered, was effective
   /// and that the loop kept its period meanwhile.
   void run_and_stop_under(const AbusiveClients& abuse) {
@@ -84,7 +71,8 @@ class HttpAbuse : public ::testing::Test {
         client().Post("/api/runs", op_, json{{"plan_id", plan}}.dump(), "application/json");
     ASSERT_TRUE(started && started->status == 201) << (started ? started->body : "no answer");
     const std::string run = body_of(started).value("id", "");
-    const json running = wait_run(run, /*ended=*/false);
+    auto watcher = client();
+    const json running = test::wait_run_samples(watcher, op_, run, 1);
     ASSERT_EQ(running.value("outcome", ""), "running") << running.dump();
     std::this_thread::sleep_for(1s);  // the abuse and the run side by side for a while
     ASSERT_GT(abuse.open(), 0) << to_string(abuse.kind()) << ": no abusive connection is open";
@@ -103,7 +91,7 @@ class HttpAbuse : public ::testing::Test {
     EXPECT_EQ(body_of(stop).value("stopping", false), true) << stop->body;
     RecordProperty("stop_ms", std::to_string(ms));
 
-    const json ended = wait_run(run, /*ended=*/true);
+    const json ended = test::wait_run_end(watcher, op_, run);
     EXPECT_EQ(ended.value("outcome", ""), "stopped") << ended.dump();
     const json loop1 = get("/api/status")["loop"];
     ASSERT_TRUE(loop1.is_object());

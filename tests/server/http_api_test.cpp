@@ -103,14 +103,8 @@ class HttpApi : public ::testing::Test {
   }
   /// Waits until the stored run has at least `n` samples; the run document.
   json wait_for_samples(const std::string& id, int n) {
-    json run;
-    for (int i = 0; i < 1200; ++i) {
-      run = run_doc(id);
-      if (run.value("samples", 0) >= n) return run;
-      std::this_thread::sleep_for(100ms);
-    }
-    ADD_FAILURE() << "run " << id << " stored no samples: " << run.dump();
-    return run;
+    auto c = client();
+    return test::wait_run_samples(c, op_, id, n);
   }
   json wait_for_end(const std::string& id) {
     auto c = client();

@@ -99,12 +99,7 @@ class HttpCamera : public ::testing::Test {
     EXPECT_TRUE(r && r->status == 202) << (r ? r->body : "no answer");
     if (!r || r->status != 202) return "";
     const std::string id = body_of(r).value("id", "");
-    for (int i = 0; i < 1200; ++i) {
-      auto g = c.Get("/api/plans/" + id, op_);
-      if (g && g->status == 200 && body_of(g).value("status", "") == "done") return id;
-      std::this_thread::sleep_for(100ms);
-    }
-    ADD_FAILURE() << "plan " << id << " did not finish";
+    EXPECT_EQ(test::wait_plan(c, op_, id).value("status", ""), "done");
     return id;
   }
 

@@ -61,15 +61,9 @@ class HttpHardening : public ::testing::Test {
     return client().Post(path, op_, body.is_null() ? "" : body.dump(), "application/json");
   }
   /// Polls the plan until its status is not one of `while_in`; its document.
-  json wait_plan(const std::string& id, const std::set<std::string>& while_in) {
-    json doc;
-    for (int i = 0; i < 2400; ++i) {
-      doc = get("/api/plans/" + id);
-      if (!while_in.count(doc.value("status", ""))) return doc;
-      std::this_thread::sleep_for(50ms);
-    }
-    ADD_FAILURE() << "plan " << id << " stayed " << doc.value("status", "") << ": " << doc.dump();
-    return doc;
+  json wait_plan(const std::string& id, const std::vector<std::string>& while_in) {
+    auto c = client();
+    return test::wait_plan(c, op_, id, while_in);
   }
   std::string done_plan(const json& request) {
     auto r = post("/api/plans", request);
@@ -89,14 +83,8 @@ class HttpHardening : public ::testing::Test {
     return test::wait_run_end(c, op_, id);
   }
   json wait_mode(const std::string& mode) {
-    json st;
-    for (int i = 0; i < 400; ++i) {
-      st = get("/api/status");
-      if (st["robot"].value("mode", "") == mode) return st;
-      std::this_thread::sleep_for(50ms);
-    }
-    ADD_FAILURE() << "the robot did not become " << mode << ": " << st.dump().substr(0, 600);
-    return st;
+    auto c = client();
+    return test::wait_robot_mode(c, op_, mode);
   }
   /// Every stored sample of the run.
   json samples(const std::string& id) { return get("/api/runs/" + id + "/samples?limit=100000"); }

@@ -6,11 +6,10 @@
 // viewers may not; a bad --backend or --fault is refused before anything starts.
 //
 // Waiting loops have generous bounds that only keep a broken server from hanging the suite; no
-// assertion depends on how fast anything is. One premise depends on the host: the emulated modules
-// halt themselves when the loop's watchdog refresh is 100 ms late, so a host that stalls the
-// real-time loop for that long (seen on a starved 2-core VM) ends a run with the modules' watchdog
-// before the injected fault. The fault tests recognise that case by the loop's own missed
-// deadlines and skip with the figures instead of asserting about a fault that never got its turn.
+// assertion depends on how fast anything is. The servers run with --virtual-time: the modules and
+// the loop on simulated time paced by the wall clock, so a host that stalls the loop (a starved
+// 2-core VM) delays the arm's time instead of tripping the modules' 100 ms watchdog before the
+// injected fault has its turn. Every test runs, deterministically, on any host.
 #include <gtest/gtest.h>
 #include <httplib.h>
 
@@ -88,21 +87,6 @@ class HttpHardware : public ::testing::Test {
     EXPECT_TRUE(r && r->status == 200);
     return r && r->status == 200 ? body_of(r) : json();
   }
-  /// True when `why` is the modules' watchdog and the loop itself reports the stall that explains
-  /// it: refreshes are at most 40 ms apart, so the 100 ms watchdog needs a stall of >= 60 ms, i.e.
-  /// at least two missed 20 ms deadlines. A watchdog without such a stall is a real failure.
-  bool host_stalled_the_loop(const json& run) {
-    const auto r = run.find("stop_reason");
-    return r != run.end() && r->is_string() && host_stalled_the_loop(r->get<std::string>());
-  }
-  bool host_stalled_the_loop(const std::string& why) {
-    if (why.find("watchdog") == std::string::npos) return false;
-    const json loop = status()["loop"];
-    stall_note_ = "the host stalled the real-time loop (missed deadlines " +
-                  loop["missed_deadlines"].dump() + ", max lateness " +
-                  loop["lateness_max"].dump() + " s), so the modules' watchdog fired first: " + why;
-    return loop["missed_deadlines"].get<std::uint64_t>() >= 2;
-  }
   httplib::Result post(const std::string& path, const httplib::Headers& who) {
     return client().Post(path, who, "", "application/json");
   }
@@ -110,16 +94,14 @@ class HttpHardware : public ::testing::Test {
   std::filesystem::path dir_;
   std::unique_ptr<ServeProcess> server_;
   httplib::Headers op_, viewer_;
-  std::string stall_note_;
 };
 
 TEST_F(HttpHardware, StatusNamesTheEmulatedBackendAndEachModulesStateInWords) {
-  start({"--backend", "emulated"});
+  start({"--backend", "emulated", "--virtual-time"});
   const json st = status();
   EXPECT_EQ(st["server"]["backend"], "emulated");
   EXPECT_EQ(st["backend"]["kind"], "emulated");
-  EXPECT_NE(st["backend"]["description"].get<std::string>().find("250000 bit/s"),
-            std::string::npos)
+  EXPECT_NE(st["backend"]["description"].get<std::string>().find("250000 bit/s"), std::string::npos)
       << st["backend"].dump();
   ASSERT_EQ(st["backend"]["modules"].size(), 2U) << st["backend"].dump();
   for (int id : {1, 2}) {
@@ -138,12 +120,11 @@ TEST_F(HttpHardware, StatusNamesTheEmulatedBackendAndEachModulesStateInWords) {
 }
 
 TEST_F(HttpHardware, ARunCompletesOnTheEmulatedModulesWithTheCanIoInEverySample) {
-  start({"--backend", "emulated"});
+  start({"--backend", "emulated", "--virtual-time"});
   const std::string plan_id = plan(3.0);
   ASSERT_FALSE(plan_id.empty());
   const std::string run_id = start_run(plan_id);
   const json run = wait_for_end(run_id);
-  if (host_stalled_the_loop(run)) GTEST_SKIP() << stall_note_;
   EXPECT_EQ(run["outcome"], "completed") << run.dump();
   // Tracking through the emulated modules (approach first from the rest pose): the run's own
   // figure, bounded loosely (the in-process simulation of this move stays well under it).
@@ -163,7 +144,8 @@ TEST_F(HttpHardware, ARunCompletesOnTheEmulatedModulesWithTheCanIoInEverySample)
 
 TEST_F(HttpHardware, AnInjectedFaultEndsTheRunFaultedHaltedAndResetAndHomeClearIt) {
   // The fault fires 12 s after the emulator started; the run (approach + 20 s) is under way then.
-  start({"--backend", "emulated", "--fault", "following-error,module=2,after=12s"});
+  start(
+      {"--backend", "emulated", "--virtual-time", "--fault", "following-error,module=2,after=12s"});
   const std::string plan_id = plan(20.0);
   ASSERT_FALSE(plan_id.empty());
   const std::string run_id = start_run(plan_id);
@@ -175,7 +157,6 @@ TEST_F(HttpHardware, AnInjectedFaultEndsTheRunFaultedHaltedAndResetAndHomeClearI
   ASSERT_LT(started_after, 10.0) << "planning took too long on this machine; raise after=12s";
   ASSERT_EQ(run["outcome"], "faulted") << run.dump();
   const std::string reason = run["stop_reason"];
-  if (host_stalled_the_loop(reason)) GTEST_SKIP() << stall_note_;
   EXPECT_NE(reason.find("module 2"), std::string::npos) << reason;
   EXPECT_NE(reason.find("following error"), std::string::npos) << reason;
 
@@ -197,8 +178,8 @@ TEST_F(HttpHardware, AnInjectedFaultEndsTheRunFaultedHaltedAndResetAndHomeClearI
     EXPECT_NEAR(q1[j].get<double>(), q0[j].get<double>(), 1e-6) << "the braked arm moved";
   }
   // A new run is refused while the fault is latched.
-  auto refused = client().Post("/api/runs", op_, json{{"plan_id", plan_id}}.dump(),
-                               "application/json");
+  auto refused =
+      client().Post("/api/runs", op_, json{{"plan_id", plan_id}}.dump(), "application/json");
   ASSERT_TRUE(refused);
   EXPECT_EQ(refused->status, 409) << refused->body;
 
@@ -247,10 +228,9 @@ TEST_F(HttpHardware, AnInjectedFaultEndsTheRunFaultedHaltedAndResetAndHomeClearI
 
 TEST_F(HttpHardware, AFaultWhileHoldingBetweenRunsHaltsTheArmAndSaysWhy) {
   // A short run first: afterwards the scene holds the arm on the modules' currents.
-  start({"--backend", "emulated", "--fault", "power-fault,module=1,after=10s"});
+  start({"--backend", "emulated", "--virtual-time", "--fault", "power-fault,module=1,after=10s"});
   const std::string plan_id = plan(2.0);
   const json run = wait_for_end(start_run(plan_id));
-  if (host_stalled_the_loop(run)) GTEST_SKIP() << stall_note_;
   ASSERT_EQ(run["outcome"], "completed") << run.dump();
   json st;
   for (int i = 0; i < 600; ++i) {
@@ -261,7 +241,6 @@ TEST_F(HttpHardware, AFaultWhileHoldingBetweenRunsHaltsTheArmAndSaysWhy) {
   ASSERT_EQ(st["robot"]["mode"], "fault") << st.dump();
   ASSERT_FALSE(st["faults"].empty());
   const std::string why = st["faults"][0];
-  if (host_stalled_the_loop(why)) GTEST_SKIP() << stall_note_;
   EXPECT_NE(why.find("between runs"), std::string::npos) << why;
   EXPECT_NE(why.find("module 1"), std::string::npos) << why;
   EXPECT_TRUE(module(st, 1)["halted"].get<bool>()) << st["backend"].dump();
@@ -277,7 +256,7 @@ TEST_F(HttpHardware, AFaultWhileHoldingBetweenRunsHaltsTheArmAndSaysWhy) {
 }
 
 TEST_F(HttpHardware, ModuleCommandsAre409WhileARunIsActive) {
-  start({"--backend", "emulated"});
+  start({"--backend", "emulated", "--virtual-time"});
   const std::string plan_id = plan(10.0);
   const std::string run_id = start_run(plan_id);
   auto r = post("/api/modules/1/home", op_);
@@ -311,6 +290,7 @@ TEST(ServeBackendFlags, BadBackendOrFaultIsBadUsageAndStartsNothing) {
            {"--backend socketcand:nohost", "--backend"},
            {"--fault following-error,module=2", "--fault"},  // faults need the emulator
            {"--backend emulated --fault melting", "--fault"},
+           {"--virtual-time", "--virtual-time"},  // simulated time: the emulated backend only
        }) {
     const auto data = dir / "data";
     std::filesystem::remove_all(data);

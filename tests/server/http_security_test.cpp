@@ -231,9 +231,7 @@ class HttpSecurity : public ::testing::Test {
                                        << get("/api/status").dump();
     if (!r || r->status != 201) return "";
     const std::string id = body_of(r).value("id", "");
-    for (int i = 0; i < 1200 && get("/api/runs/" + id).value("samples", 0) < 10; ++i) {
-      std::this_thread::sleep_for(100ms);
-    }
+    test::wait_run_samples(c, op_, id, 10);
     c.Post("/api/stop", op_, "", "application/json");
     wait_for_end(id);
     return id;

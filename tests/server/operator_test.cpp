@@ -4,9 +4,9 @@
 #include "armop/server/operator.hpp"
 
 #include <gtest/gtest.h>
-#include <nlohmann/json.hpp>
 
 #include <chrono>
+#include <nlohmann/json.hpp>
 #include <sstream>
 #include <thread>
 #include <vector>
@@ -15,6 +15,7 @@
 #include "armop/model/kinematics.hpp"
 #include "armop/model/trajectory.hpp"
 #include "cli_runner.hpp"
+#include "polling.hpp"
 
 namespace armop {
 namespace {
@@ -22,21 +23,8 @@ namespace {
 using nlohmann::json;
 namespace fs = std::filesystem;
 
-// Polls get() until done(answer) or the timeout (a failure, with the last answer).
-template <class Get, class Done>
-auto wait_for(Get get, Done done, double timeout_s) {
-  const auto t0 = std::chrono::steady_clock::now();
-  auto v = get();
-  while (!done(v)) {
-    if (std::chrono::steady_clock::now() - t0 > std::chrono::duration<double>(timeout_s)) {
-      ADD_FAILURE() << "timed out waiting";
-      return v;
-    }
-    std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    v = get();
-  }
-  return v;
-}
+using std::chrono::seconds;
+using test::poll_until;
 
 RunSubmission run_of(const std::string& plan_id) {
   RunSubmission r;
@@ -51,20 +39,25 @@ struct OperatorFixture : ::testing::Test {
   fs::path dir = test::scratch_dir(
       "operator_" + std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()));
   Operator op{OperatorOptions{test::source_path("scenes/powercube-2dof/scene.yaml"),
-                              (dir / "data").string(), "simulated", {}}};
+                              (dir / "data").string(),
+                              "simulated",
+                              {}}};
 
   std::string done_plan(const PlanSubmission& request) {
     const std::string id = op.submit_plan(request);
-    const PlanRecord p = wait_for(
-        [&] { return op.plan(id); },
-        [](const PlanRecord& r) { return r.stored.status != "queued" && r.stored.status != "running"; },
-        30);
+    const PlanRecord p =
+        poll_until([&] { return op.plan(id); },
+                   [](const PlanRecord& r) {
+                     return r.stored.status != "queued" && r.stored.status != "running";
+                   },
+                   "plan " + id, seconds(30));
     EXPECT_EQ(p.stored.status, "done") << p.stored.result_json;
     return id;
   }
   StoredRun finished_run(const std::string& id, double timeout_s) {
-    return wait_for([&] { return op.run(id); },
-                    [](const StoredRun& r) { return r.outcome != "running"; }, timeout_s);
+    return poll_until([&] { return op.run(id); },
+                      [](const StoredRun& r) { return r.outcome != "running"; }, "run " + id,
+                      std::chrono::milliseconds(static_cast<int>(timeout_s * 1e3)));
   }
 };
 
@@ -135,7 +128,8 @@ TEST_F(OperatorFixture, AStopBrakesTheArmAndTheNextRunReleasesItAndStartsOver) {
   EXPECT_EQ(stopped.stop_reason, "stopped by request");
   EXPECT_FALSE(op.stop_all());  // idempotent: nothing moves any more
   EXPECT_FALSE(op.stop_run(first));
-  wait_for([&] { return op.status().mode; }, [](RobotMode m) { return m == RobotMode::Braked; }, 5);
+  poll_until([&] { return op.status().mode; }, [](RobotMode m) { return m == RobotMode::Braked; },
+             "the arm braked", seconds(5));
 
   const std::string second = op.start_run(run_of(plan));
   const StoredRun run = finished_run(second, 30);

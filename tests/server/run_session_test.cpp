@@ -9,7 +9,7 @@
 #include <optional>
 #include <stop_token>
 
-#include "../../server/src/app/feedback_switch.hpp"
+#include "armop/control/feedback_switch.hpp"
 #include "armop/model/error.hpp"
 #include "armop/planner/trajectory_planner.hpp"
 
@@ -134,7 +134,7 @@ class ServerLoop {
 
  private:
   struct Sink final : control::SampleSink {
-    void begin(std::size_t n, const Options& o, FeedbackSwitch& fs) {
+    void begin(std::size_t n, const Options& o, control::FeedbackSwitch& fs) {
       rows.clear();
       rows.reserve(n);
       stop = std::stop_source();
@@ -150,11 +150,11 @@ class ServerLoop {
     std::vector<control::RunLogRow> rows;
     std::stop_source stop;
     Options options;
-    FeedbackSwitch* feedback = nullptr;
+    control::FeedbackSwitch* feedback = nullptr;
   };
   const Scene& scene_;
   control::SimulatedRobot plant_;
-  FeedbackSwitch feedback_;
+  control::FeedbackSwitch feedback_;
   control::SimulatedClock clock_;
   Sink sink_;
   control::LoopRunner runner_;

@@ -9,6 +9,9 @@
 #include <string>
 #include <thread>
 #include <utility>
+#include <vector>
+
+#include "polling.hpp"
 
 namespace armop::test {
 
@@ -29,8 +32,34 @@ inline nlohmann::json body_of(const httplib::Result& r) {
   return nlohmann::json::parse(r->body, nullptr, false);
 }
 
-/// POST /api/plans `request`, then polls the plan until it leaves queued/running (the bound of
-/// two minutes only keeps a broken server from hanging a test). Returns the plan's id ("" when
+/// GET `path` as JSON; for an answer other than 200 {"http_error": status, "body": ...} (0: no
+/// answer), an object, so that a caller's value() reads its defaults and its assertions fail.
+inline nlohmann::json get_json(httplib::Client& c, const httplib::Headers& headers,
+                               const std::string& path) {
+  auto r = c.Get(path, headers);
+  if (r && r->status == 200) return body_of(r);
+  return nlohmann::json{{"http_error", r ? r->status : 0}, {"body", r ? r->body : ""}};
+}
+
+/// Polls GET /api/plans/{id} until the plan's status is none of `while_in` (by default: until it
+/// leaves queued/running). Returns the last plan document seen.
+inline nlohmann::json wait_plan(httplib::Client& c, const httplib::Headers& headers,
+                                const std::string& id,
+                                const std::vector<std::string>& while_in = {"queued", "running"}) {
+  return poll_until([&] { return get_json(c, headers, "/api/plans/" + id); },
+                    [&](const nlohmann::json& p) {
+                      if (p.contains("http_error"))
+                        return true;  // refused or gone: nothing to wait for
+                      const std::string status = p.value("status", "");
+                      for (const std::string& s : while_in) {
+                        if (status == s) return false;
+                      }
+                      return true;
+                    },
+                    "plan " + id + " to leave its state");
+}
+
+/// POST /api/plans `request`, then waits for the plan (wait_plan). Returns the plan's id ("" when
 /// the submission was refused) and the last document seen: the plan, or the refusal's answer.
 inline std::pair<std::string, nlohmann::json> plan_and_wait(httplib::Client& c,
                                                             const httplib::Headers& headers,
@@ -38,33 +67,45 @@ inline std::pair<std::string, nlohmann::json> plan_and_wait(httplib::Client& c,
   auto r = c.Post("/api/plans", headers, request, "application/json");
   if (!r || r->status != 202) return {"", r ? body_of(r) : nlohmann::json()};
   const std::string id = body_of(r).value("id", "");
-  nlohmann::json plan;
-  for (int i = 0; i < 1200; ++i) {
-    auto g = c.Get("/api/plans/" + id, headers);
-    if (!g || g->status != 200) break;
-    plan = body_of(g);
-    const std::string status = plan.value("status", "");
-    if (status != "queued" && status != "running") break;
-    std::this_thread::sleep_for(std::chrono::milliseconds(100));
-  }
-  return {id, plan};
+  return {id, wait_plan(c, headers, id)};
 }
 
 /// Polls GET /api/runs/{id} until the run's outcome is no longer "running" (each answer is
-/// expected to be 200; the bound of two minutes only keeps a broken server from hanging a test).
-/// Returns the last run document seen.
+/// expected to be 200). Returns the last run document seen.
 inline nlohmann::json wait_run_end(httplib::Client& c, const httplib::Headers& headers,
                                    const std::string& id) {
-  nlohmann::json run;
-  for (int i = 0; i < 1200; ++i) {
-    auto r = c.Get("/api/runs/" + id, headers);
-    EXPECT_TRUE(r && r->status == 200) << "/api/runs/" << id << ": " << (r ? r->body : "no answer");
-    run = r && r->status == 200 ? body_of(r) : nlohmann::json();
-    if (run.value("outcome", "running") != "running") return run;
-    std::this_thread::sleep_for(std::chrono::milliseconds(100));
-  }
-  ADD_FAILURE() << "run " << id << " did not end: " << run.dump();
-  return run;
+  return poll_until(
+      [&] {
+        auto r = c.Get("/api/runs/" + id, headers);
+        EXPECT_TRUE(r && r->status == 200)
+            << "/api/runs/" << id << ": " << (r ? r->body : "no answer");
+        return r && r->status == 200 ? body_of(r) : nlohmann::json();
+      },
+      [](const nlohmann::json& run) { return run.value("outcome", "running") != "running"; },
+      "run " + id + " to end");
+}
+
+/// Polls GET /api/runs/{id} until the run has stored at least `n` samples or has ended. Returns
+/// the last run document seen.
+inline nlohmann::json wait_run_samples(httplib::Client& c, const httplib::Headers& headers,
+                                       const std::string& id, int n) {
+  return poll_until([&] { return get_json(c, headers, "/api/runs/" + id); },
+                    [&](const nlohmann::json& run) {
+                      return run.contains("http_error") || run.value("samples", 0) >= n ||
+                             run.value("outcome", "running") != "running";
+                    },
+                    "run " + id + " to store " + std::to_string(n) + " samples");
+}
+
+/// Polls GET /api/status until the robot's mode is `mode`. Returns the last status seen.
+inline nlohmann::json wait_robot_mode(httplib::Client& c, const httplib::Headers& headers,
+                                      const std::string& mode) {
+  return poll_until([&] { return get_json(c, headers, "/api/status"); },
+                    [&](const nlohmann::json& st) {
+                      return st.contains("robot") && st["robot"].value("mode", "") == mode;
+                    },
+                    "the robot to be " + mode, std::chrono::seconds(20),
+                    std::chrono::milliseconds(50));
 }
 
 /// The index of column `name` in a GET /api/runs/{id}/samples document.

@@ -39,7 +39,7 @@ struct Shape {
 
 }  // namespace
 
-struct SyntheticCamera::Impl {
+struct SyntheticCamera::Renderer {
   CameraSetup setup;
   RobotParams model;
   int w, h;
@@ -62,7 +62,7 @@ struct SyntheticCamera::Impl {
   std::vector<cv::Point> pts;
   std::vector<Vec2> world_outline;
 
-  Impl(const CameraSetup& s, const RobotParams& m, std::uint64_t seed)
+  Renderer(const CameraSetup& s, const RobotParams& m, std::uint64_t seed)
       : setup(s), model(m), w(s.model.intrinsics.width), h(s.model.intrinsics.height), rng(seed),
         occlusion(s.synthetic.occlusion) {
     make_background();
@@ -399,7 +399,7 @@ struct SyntheticCamera::Impl {
 
 SyntheticCamera::SyntheticCamera(const CameraSetup& setup, const RobotParams& model,
                                  std::uint64_t seed)
-    : impl_(std::make_unique<Impl>(setup, model, seed)) {}
+    : impl_(std::make_unique<Renderer>(setup, model, seed)) {}
 SyntheticCamera::~SyntheticCamera() = default;
 SyntheticCamera::SyntheticCamera(SyntheticCamera&&) noexcept = default;
 SyntheticCamera& SyntheticCamera::operator=(SyntheticCamera&&) noexcept = default;

@@ -70,38 +70,6 @@ double TransportClock::wait_for_tick(std::uint64_t k) {
   return std::max(0.0, bus_.now() - due);
 }
 
-namespace {
-std::int64_t steady_ns() {
-  return std::chrono::duration_cast<std::chrono::nanoseconds>(
-             std::chrono::steady_clock::now().time_since_epoch())
-      .count();
-}
-}  // namespace
-
-LoopWatchdog::LoopWatchdog(double timeout, std::function<void()> on_stall)
-    : timeout_(timeout), on_stall_(std::move(on_stall)) {
-  kick();
-  thread_ = std::thread([this] {
-    const auto step = std::chrono::duration<double>(timeout_ / 4.0);
-    while (!quit_.load(std::memory_order_acquire)) {
-      std::this_thread::sleep_for(step);
-      if (!armed_.load(std::memory_order_acquire) || fired_.load()) continue;
-      const double idle = 1e-9 * static_cast<double>(steady_ns() - last_kick_ns_.load());
-      if (idle > timeout_) {
-        fired_.store(true, std::memory_order_release);
-        on_stall_();
-      }
-    }
-  });
-}
-
-LoopWatchdog::~LoopWatchdog() {
-  quit_.store(true, std::memory_order_release);
-  if (thread_.joinable()) thread_.join();
-}
-
-void LoopWatchdog::kick() { last_kick_ns_.store(steady_ns(), std::memory_order_release); }
-
 HardwareBackend::HardwareBackend(const BackendSpec& spec, const RobotParams& model, double period,
                                  const HardwareBackendOptions& o) {
   o.hardware.validate();
@@ -109,7 +77,9 @@ HardwareBackend::HardwareBackend(const BackendSpec& spec, const RobotParams& mod
     case BackendSpec::Kind::Sim:
       throw Error(ErrorKind::InvalidRequest, "backend", "the simulated backend is not a CAN backend");
     case BackendSpec::Kind::Emulated: {
-      if (o.virtual_time) {
+      if (o.virtual_time && o.paced) {
+        time_ = std::make_unique<PacedTime>();
+      } else if (o.virtual_time) {
         time_ = std::make_unique<ManualTime>();
       } else {
         time_ = std::make_unique<WallTime>();
@@ -126,7 +96,7 @@ HardwareBackend::HardwareBackend(const BackendSpec& spec, const RobotParams& mod
       transport_ = &bus_->open_port("emulated (virtual bus, " + std::to_string(o.hardware.bitrate) + " bit/s)");
       description_ = std::string("emulated PowerCube modules on the in-process virtual bus at ") +
                      std::to_string(o.hardware.bitrate) + " bit/s" +
-                     (o.virtual_time ? " (simulated time)" : "");
+                     (o.virtual_time ? (o.paced ? " (simulated time paced by the wall clock)" : " (simulated time)") : "");
       break;
     }
     case BackendSpec::Kind::SocketCan: {

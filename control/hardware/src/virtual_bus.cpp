@@ -18,6 +18,20 @@ void ManualTime::sleep_until(double t) {
   if (std::isfinite(t) && t > now()) t_.store(t, std::memory_order_relaxed);
 }
 
+PacedTime::PacedTime() : origin_(monotonic_seconds()) {}
+
+void PacedTime::sleep_until(double t) {
+  if (!std::isfinite(t) || t <= now()) return;
+  const double deadline = origin_ + lag_ + t;  // when t is due on the wall clock
+  const double wall = monotonic_seconds();
+  if (wall < deadline) {
+    sleep_until_monotonic(deadline);
+  } else {
+    lag_ += wall - deadline;  // stalled: the time goes on from here, it does not rush
+  }
+  t_.store(t, std::memory_order_relaxed);
+}
+
 // A host endpoint: a queue of delivered frames.
 class VirtualBus::Port final : public CanTransport {
  public:

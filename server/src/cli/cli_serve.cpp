@@ -36,6 +36,7 @@ struct ServeArgs {
   int max_queued_plans = 16;
   std::string backend = "sim";
   std::vector<std::string> faults;
+  bool virtual_time = false;
   std::string camera;  // empty: the scene's camera.source
 };
 
@@ -44,7 +45,7 @@ const FlagNames kServeFlags = {{"scene", "--scene"}, {"bind", "--bind"},
                                {"data", "--data"},   {"max_upload_bytes", "--max-upload-mb"},
                                {"max_stream_clients", "--max-streams"},
                                {"backend", "--backend"}, {"fault", "--fault"},
-                               {"camera", "--camera"},
+                               {"camera", "--camera"}, {"virtual_time", "--virtual-time"},
                                {"max_queued_plans", "--max-queued-plans"}};
 
 /// The host part of a URL for the bound address: brackets for IPv6; the wildcard addresses are
@@ -120,6 +121,7 @@ int run_serve(const ServeArgs& a) {
     op_options.data_dir = a.data;
     op_options.backend = a.backend;
     op_options.faults = a.faults;
+    op_options.virtual_time = a.virtual_time;
     op_options.camera = a.camera;
     op_options.max_queued_plans = static_cast<std::size_t>(a.max_queued_plans);
     Operator op(op_options);
@@ -208,6 +210,9 @@ void register_serve(CLI::App& app, CommandList& commands) {
       ->capture_default_str();
   sub->add_option("--fault", args->faults,
                   "emulated: inject a fault, e.g. following-error,module=2,after=20s (repeatable)");
+  sub->add_flag("--virtual-time", args->virtual_time,
+                "emulated: simulated time paced by the wall clock (a stalled host delays the arm's "
+                "time instead of tripping the modules' watchdog; no loop watchdog)");
   sub->add_option("--camera", args->camera,
                   "synthetic | v4l2:DEV | aravis:NAME | file:GLOB | gst:PIPELINE | none "
                   "(default: the scene's camera.source; the calibration from the scene)");

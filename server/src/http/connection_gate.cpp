@@ -222,7 +222,7 @@ using ConnPtr = std::unique_ptr<Conn>;
 
 }  // namespace
 
-struct ConnectionGate::Impl {
+struct ConnectionGate::Poller {
   struct Pool {
     std::mutex mutex;
     std::condition_variable cv;
@@ -246,7 +246,7 @@ struct ConnectionGate::Impl {
 
   std::atomic<std::size_t> open{0}, head_timeouts{0}, evicted{0}, refused{0};
 
-  Impl(httplib::Server& s, int fd, GateOptions opts)
+  Poller(httplib::Server& s, int fd, GateOptions opts)
       : server(s),
         o(opts),
         listen_fd(fd),
@@ -263,7 +263,7 @@ struct ConnectionGate::Impl {
       }
     }
   }
-  ~Impl() {
+  ~Poller() {
     shutdown_pools();
     if (listen_fd >= 0) close(listen_fd);
     close(wake_fd);
@@ -456,7 +456,7 @@ class GateStream final : public httplib::Stream {
 
 }  // namespace
 
-bool ConnectionGate::Impl::serve(Conn& c) {
+bool ConnectionGate::Poller::serve(Conn& c) {
   const auto read_budget = c.head.streamed_body ? o.body_timeout : o.read_timeout;
   const bool buffered = !c.head.streamed_body && !c.head.malformed;
   GateStream strm(c, stop_fd, static_cast<int>(o.read_timeout.count()),
@@ -477,7 +477,7 @@ bool ConnectionGate::Impl::serve(Conn& c) {
   return keep;
 }
 
-bool ConnectionGate::Impl::make_room(std::vector<ConnPtr>& waiting) {
+bool ConnectionGate::Poller::make_room(std::vector<ConnPtr>& waiting) {
   // The oldest unfinished request goes first: it has had the longest chance.
   auto oldest = waiting.end();
   for (auto it = waiting.begin(); it != waiting.end(); ++it) {
@@ -489,7 +489,7 @@ bool ConnectionGate::Impl::make_room(std::vector<ConnPtr>& waiting) {
   return true;
 }
 
-void ConnectionGate::Impl::accept_new(std::vector<ConnPtr>& waiting) {
+void ConnectionGate::Poller::accept_new(std::vector<ConnPtr>& waiting) {
   for (int round = 0; round < 256; ++round) {
     const int fd = accept4(listen_fd, nullptr, nullptr, SOCK_NONBLOCK | SOCK_CLOEXEC);
     if (fd < 0) {
@@ -527,7 +527,7 @@ void ConnectionGate::Impl::accept_new(std::vector<ConnPtr>& waiting) {
   }
 }
 
-bool ConnectionGate::Impl::check(ConnPtr& c) {
+bool ConnectionGate::Poller::check(ConnPtr& c) {
   c->head = scan_head(c->unread(), o.max_head_bytes, o.max_buffered_body);
   if (c->head.too_large) {
     const int fd = std::exchange(c->fd, -1);
@@ -542,7 +542,7 @@ bool ConnectionGate::Impl::check(ConnPtr& c) {
   return false;
 }
 
-bool ConnectionGate::Impl::receive(ConnPtr& c) {
+bool ConnectionGate::Poller::receive(ConnPtr& c) {
   c->compact();
   const bool had_bytes = !c->buf.empty();
   char chunk[16384];
@@ -577,7 +577,7 @@ bool ConnectionGate::Impl::receive(ConnPtr& c) {
   return check(c);
 }
 
-void ConnectionGate::Impl::run() {
+void ConnectionGate::Poller::run() {
   std::vector<ConnPtr> waiting;  // connections whose next request is not complete yet
   std::vector<pollfd> fds;
   while (!stopping.load()) {
@@ -644,7 +644,7 @@ void ConnectionGate::Impl::run() {
 }
 
 ConnectionGate::ConnectionGate(httplib::Server& server, int listen_fd, GateOptions options)
-    : impl_(std::make_unique<Impl>(server, listen_fd, options)) {}
+    : impl_(std::make_unique<Poller>(server, listen_fd, options)) {}
 
 ConnectionGate::~ConnectionGate() { stop(); }
 

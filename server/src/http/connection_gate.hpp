@@ -99,8 +99,8 @@ class ConnectionGate {
   static void close_after_response();
 
  private:
-  struct Impl;
-  std::unique_ptr<Impl> impl_;
+  struct Poller;
+  std::unique_ptr<Poller> impl_;
 };
 
 }  // namespace armop::http

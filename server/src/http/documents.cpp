@@ -29,25 +29,25 @@ json parsed(const std::string& text, json otherwise) {
 }
 
 json metrics_json(const control::RunSummary& s) {
-  return json{{"steps", s.steps},
-              {"max_e_ee", s.max_e_ee},
-              {"rms_e_ee", s.rms_e_ee},
-              {"max_e_ee_true", s.max_e_ee_true},
-              {"rms_e_ee_true", s.rms_e_ee_true},
-              {"max_abs_u", s.max_abs_u},
-              {"constrained_steps", s.constrained_steps},
-              {"fallback_steps", s.fallback_steps},
-              {"solve_time_median", s.solve_time_median},
-              {"solve_time_p99", s.solve_time_p99},
-              {"solve_time_max", s.solve_time_max},
-              {"iterations_mean", s.iterations_mean},
-              {"iterations_max", s.iterations_max},
-              {"disturbance",
-               s.disturbance_estimated
-                   ? json{{"final", {s.disturbance_final[0], s.disturbance_final[1]}},
-                          {"mean", {s.disturbance_mean[0], s.disturbance_mean[1]}},
-                          {"max_abs", {s.disturbance_max_abs[0], s.disturbance_max_abs[1]}}}
-                   : json(nullptr)}};
+  return json{
+      {"steps", s.steps},
+      {"max_e_ee", s.max_e_ee},
+      {"rms_e_ee", s.rms_e_ee},
+      {"max_e_ee_true", s.max_e_ee_true},
+      {"rms_e_ee_true", s.rms_e_ee_true},
+      {"max_abs_u", s.max_abs_u},
+      {"constrained_steps", s.constrained_steps},
+      {"fallback_steps", s.fallback_steps},
+      {"solve_time_median", s.solve_time_median},
+      {"solve_time_p99", s.solve_time_p99},
+      {"solve_time_max", s.solve_time_max},
+      {"iterations_mean", s.iterations_mean},
+      {"iterations_max", s.iterations_max},
+      {"disturbance", s.disturbance_estimated
+                          ? json{{"final", {s.disturbance_final[0], s.disturbance_final[1]}},
+                                 {"mean", {s.disturbance_mean[0], s.disturbance_mean[1]}},
+                                 {"max_abs", {s.disturbance_max_abs[0], s.disturbance_max_abs[1]}}}
+                          : json(nullptr)}};
 }
 
 json camera_stats_json(const control::CameraFeedbackStats& c) {
@@ -245,14 +245,9 @@ json module_document(const ModuleReport& m) {
 }
 
 json camera_document(const CameraReport& r) {
-  json doc{{"source", r.source},
-           {"description", r.description},
-           {"width", r.width},
-           {"height", r.height},
-           {"frames", r.frames},
-           {"lost", r.lost},
-           {"frame_rate", r.frame_rate},
-           {"last_error", r.last_error}};
+  json doc{{"source", r.source},         {"description", r.description}, {"width", r.width},
+           {"height", r.height},         {"frames", r.frames},           {"lost", r.lost},
+           {"frame_rate", r.frame_rate}, {"last_error", r.last_error}};
   if (!r.measurement || !r.times) {
     doc["measurement"] = nullptr;
     doc["times"] = nullptr;
@@ -284,12 +279,9 @@ json camera_document(const CameraReport& r) {
 }
 
 json status_document(const StatusReport& s) {
-  json robot_doc{{"mode", to_string(s.mode)},
-                 {"t", s.t},
-                 {"q", vec2_json(s.q)},
-                 {"qd", vec2_json(s.qd)},
-                 {"u", vec2_json(s.u)},
-                 {"tool", vec2_json(s.tool)},
+  json robot_doc{{"mode", to_string(s.mode)},    {"t", s.t},
+                 {"q", vec2_json(s.q)},          {"qd", vec2_json(s.qd)},
+                 {"u", vec2_json(s.u)},          {"tool", vec2_json(s.tool)},
                  {"q_true", vec2_json(s.q_true)}};
   json run_doc = nullptr;
   if (s.run) {
@@ -377,8 +369,8 @@ std::string path_info(const std::vector<PathCandidate>& candidates) {
 json path_document(const StoredPath& p) {
   const json info = parsed(p.info_json, json::object());
   json out{{"id", p.id}, {"name", p.name}, {"created_ms", p.created_ms}};
-  out["candidates"] = info.is_object() && info.contains("candidates") ? info["candidates"]
-                                                                      : json::array();
+  out["candidates"] =
+      info.is_object() && info.contains("candidates") ? info["candidates"] : json::array();
   return out;
 }
 
@@ -386,12 +378,12 @@ json paths_document(const std::vector<StoredPath>& paths) {
   json a = json::array();
   for (const StoredPath& p : paths) {
     const json info = parsed(p.info_json, json::object());
-    a.push_back(json{{"id", p.id},
-                     {"name", p.name},
-                     {"created_ms", p.created_ms},
-                     {"candidates", info.is_object() && info.contains("candidates")
-                                        ? info["candidates"].size()
-                                        : 0}});
+    a.push_back(
+        json{{"id", p.id},
+             {"name", p.name},
+             {"created_ms", p.created_ms},
+             {"candidates",
+              info.is_object() && info.contains("candidates") ? info["candidates"].size() : 0}});
   }
   return a;
 }
@@ -552,12 +544,9 @@ std::string samples_event(const std::string& run_id, std::span<const RunLogRow> 
 
 std::string run_started_event(const std::string& id, const std::string& plan_id,
                               const std::string& settings_json, std::size_t samples, double dt) {
-  return json{{"id", id},
-              {"event", "started"},
-              {"plan_id", plan_id},
-              {"settings", json::parse(settings_json, nullptr, false)},
-              {"samples", samples},
-              {"dt", dt}}
+  return json{{"id", id},           {"event", "started"},
+              {"plan_id", plan_id}, {"settings", json::parse(settings_json, nullptr, false)},
+              {"samples", samples}, {"dt", dt}}
       .dump();
 }
 

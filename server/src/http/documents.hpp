@@ -91,7 +91,6 @@ std::string plan_failure(const ErrorReport& error);
 nlohmann::json plan_document(const PlanRecord& plan);
 nlohmann::json plans_document(const std::vector<StoredPlan>& plans);
 
-
 std::string run_settings(const RunSettings& settings);
 /// What a stored run's settings say of its period and controller (for its MCAP log).
 struct StoredRunSettings {

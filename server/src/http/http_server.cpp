@@ -235,7 +235,7 @@ class MemoryStream : public httplib::Stream {
 
 }  // namespace
 
-struct HttpServer::Impl {
+struct HttpServer::Router {
   Operator& op;
   const json scene_doc;  // GET /api/scene: the scene does not change while the server runs
   const AccessTokens& tokens;
@@ -252,7 +252,7 @@ struct HttpServer::Impl {
   // (connection_gate.hpp); runs on `listener`. httplib itself never listens.
   std::unique_ptr<http::ConnectionGate> gate;
 
-  Impl(Operator& o, const AccessTokens& t, HttpOptions opts)
+  Router(Operator& o, const AccessTokens& t, HttpOptions opts)
       : op(o), scene_doc(scene_document(o.scene())), tokens(t), options(std::move(opts)) {
     build_routes();
     configure();
@@ -268,7 +268,7 @@ struct HttpServer::Impl {
   json endpoint_list() const;
 };
 
-void HttpServer::Impl::configure() {
+void HttpServer::Router::configure() {
   server.set_payload_max_length(options.max_upload_bytes);
   // Connections, their timeouts and the pools are the gate's (start()); these two only shape the
   // Keep-Alive header httplib writes, which tells clients the gate's limits.
@@ -334,7 +334,7 @@ void HttpServer::Impl::configure() {
   });
 }
 
-json HttpServer::Impl::endpoint_list() const {
+json HttpServer::Router::endpoint_list() const {
   json list = json::array();
   for (const auto& r : routes) {
     list.push_back({{"method", r.method},
@@ -344,7 +344,7 @@ json HttpServer::Impl::endpoint_list() const {
   return list;
 }
 
-void HttpServer::Impl::build_routes() {
+void HttpServer::Router::build_routes() {
   const Role V = Role::Viewer, O = Role::Operator;
   const BodyKind none = BodyKind::None, js = BodyKind::Json, svg = BodyKind::Svg;
   auto text = [](Request& r, std::string body, const char* type, const std::string& filename) {
@@ -476,7 +476,7 @@ void HttpServer::Impl::build_routes() {
   };
 }
 
-bool HttpServer::Impl::read_body(Request& r, const Route& route,
+bool HttpServer::Router::read_body(Request& r, const Route& route,
                                  const httplib::ContentReader* reader) {
   auto& res = r.res;
   const std::string type = http::media_type(r.http.get_header_value("Content-Type"));
@@ -577,7 +577,7 @@ bool HttpServer::Impl::read_body(Request& r, const Route& route,
   return true;
 }
 
-void HttpServer::Impl::events(Request& r) {
+void HttpServer::Router::events(Request& r) {
   // Both bounds: ours keeps streams from taking every pool thread, the hub's its own.
   if (streams.fetch_add(1) >= options.max_stream_clients) {
     streams.fetch_sub(1);
@@ -640,7 +640,7 @@ void HttpServer::Impl::events(Request& r) {
       });
 }
 
-void HttpServer::Impl::serve_static(const httplib::Request& req, httplib::Response& res) {
+void HttpServer::Router::serve_static(const httplib::Request& req, httplib::Response& res) {
   if (req.method != "GET" && req.method != "HEAD") {
     res.set_header("Allow", "GET, HEAD");
     send_error(res, 405, "invalid_request", "only GET reads the user interface's files");
@@ -655,7 +655,7 @@ void HttpServer::Impl::serve_static(const httplib::Request& req, httplib::Respon
   res.set_content(std::string(asset->body), std::string(asset->content_type));
 }
 
-void HttpServer::Impl::dispatch(const httplib::Request& req, httplib::Response& res,
+void HttpServer::Router::dispatch(const httplib::Request& req, httplib::Response& res,
                                 const httplib::ContentReader* reader) {
   try {
     // DNS rebinding and cross-site requests are refused before anything else, UI files included.
@@ -754,7 +754,7 @@ void HttpServer::Impl::dispatch(const httplib::Request& req, httplib::Response& 
 }
 
 HttpServer::HttpServer(Operator& op, const AccessTokens& tokens, HttpOptions options)
-    : impl_(std::make_unique<Impl>(op, tokens, std::move(options))) {}
+    : impl_(std::make_unique<Router>(op, tokens, std::move(options))) {}
 
 HttpServer::~HttpServer() { stop(); }
 

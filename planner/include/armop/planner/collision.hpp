@@ -189,12 +189,12 @@ class CollisionWorld {
   [[nodiscard]] std::string describe(const Clearance& c) const;
 
  private:
-  struct Impl;
+  struct FclScene;
   struct Query;  ///< one configuration's parts, bounds and FCL objects (collision.cpp)
   RobotParams robot_;
   ArmCollisionGeometry arm_;
   std::vector<Obstacle> obstacles_;
-  std::unique_ptr<Impl> impl_;
+  std::unique_ptr<FclScene> impl_;
 };
 
 /// Even-odd ray parity: whether `p` lies inside the closed surface `mesh`.

@@ -96,8 +96,8 @@ class CameraService {
   CycleTimes cycle_times() const;
 
  private:
-  struct Impl;
-  std::unique_ptr<Impl> impl_;
+  struct Worker;
+  std::unique_ptr<Worker> impl_;
 };
 
 }  // namespace armop

@@ -41,8 +41,8 @@ class EventHub {
   std::size_t subscribers() const;
 
  private:
-  struct Impl;
-  std::unique_ptr<Impl> impl_;
+  struct Queues;
+  std::unique_ptr<Queues> impl_;
 };
 
 }  // namespace armop

@@ -39,6 +39,7 @@ struct BackendOptions {
   double dt = 0.02;               ///< the loop's period [s]
   Vec2 start_pose = Vec2::Zero();  ///< where an emulated arm rests at start [rad]
   bool virtual_time = false;       ///< sim and emulated: simulated time instead of the wall clock
+  bool paced = false;              ///< emulated, virtual_time: paced by the wall clock (PacedTime)
   std::vector<hardware::FaultSpec> faults;  ///< emulated only: faults to inject
 };
 

@@ -59,8 +59,8 @@ class HttpServer {
   void stop();
 
  private:
-  struct Impl;
-  std::unique_ptr<Impl> impl_;
+  struct Router;
+  std::unique_ptr<Router> impl_;
 };
 
 /// True for addresses only this machine can reach (127.0.0.0/8, ::1, "localhost").

@@ -41,8 +41,8 @@ class McapWriter {
   std::string finish();
 
  private:
-  struct Impl;
-  std::unique_ptr<Impl> impl_;  // pimpl: the record buffers stay out of the includers' view
+  struct Encoder;
+  std::unique_ptr<Encoder> impl_;  // pimpl: the record buffers stay out of the includers' view
 };
 
 /// Describes the run whose log is written.

@@ -1,7 +1,7 @@
 #pragma once
 // The operator server's application core: one robot (backend + control loop thread that lives
 // between runs), uploaded paths, planning jobs, runs with their history, and the live events.
-// Operator is a facade over its services (server/src/app/: the robot loop with its store writer,
+// Operator is a facade over its services (server/src/services/: the robot loop with its store writer,
 // the plan queue, run preparation); front ends call it with typed requests and get typed results.
 // JSON is read and written at the edge (server/src/http/: requests.hpp, documents.hpp), the CLI
 // builds the same request types from its flags.
@@ -112,6 +112,11 @@ struct OperatorOptions {
   std::string backend = "simulated";
   /// emulated only: faults the in-process emulator injects (hardware::FaultSpec text).
   std::vector<std::string> faults;
+  /// emulated only (armop serve --virtual-time): the modules and the loop on simulated time paced
+  /// by the wall clock (hardware::PacedTime). A stalled host delays the arm's time instead of
+  /// tripping the modules' 100 ms watchdog; the loop watchdog is off (nothing moves while the
+  /// simulated time stands) and no deadline is ever missed.
+  bool virtual_time = false;
   /// The camera, as `armop serve --camera` takes it: synthetic | v4l2:DEV | aravis:NAME |
   /// file:GLOB | gst:PIPELINE | none. Empty: the scene's camera.source when the scene has a
   /// camera section, none otherwise.

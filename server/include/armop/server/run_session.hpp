@@ -29,8 +29,10 @@
 #include "armop/server/simulation.hpp"
 
 namespace armop {
-namespace hardware {
+namespace control {
 class LoopWatchdog;
+}
+namespace hardware {
 class PowerCubeEmulator;
 class VirtualBus;
 }
@@ -125,7 +127,7 @@ class RunSession {
   /// backend_over() of the caller's backend. The policy is the runner's (set_safe_stop). With a
   /// watchdog, it is armed for the run and disarmed after.
   control::LoopStatus run(control::LoopRunner& runner, const std::stop_token& stop = {},
-                          hardware::LoopWatchdog* watchdog = nullptr);
+                          control::LoopWatchdog* watchdog = nullptr);
 
  private:
   control::RunProgram program_;
@@ -149,13 +151,13 @@ class RingSink final : public control::SampleSink {
   RingSink(control::SpscRing<control::RunLogRow>& ring, bool wait_when_full)
       : ring_(ring), wait_(wait_when_full) {}
   bool on_sample(const control::RunLogRow& row) override;
-  void set_watchdog(hardware::LoopWatchdog* w) { watchdog_ = w; }
+  void set_watchdog(control::LoopWatchdog* w) { watchdog_ = w; }
   bool waits() const { return wait_; }
 
  private:
   control::SpscRing<control::RunLogRow>& ring_;
   bool wait_;
-  hardware::LoopWatchdog* watchdog_ = nullptr;
+  control::LoopWatchdog* watchdog_ = nullptr;
 };
 
 /// A RingSink and the writer thread that drains it into `consume` (the CLI's log and metrics,
@@ -171,7 +173,7 @@ class SampleRecorder {
   SampleRecorder& operator=(const SampleRecorder&) = delete;
 
   control::SampleSink& sink() { return sink_; }
-  void set_watchdog(hardware::LoopWatchdog* w) { sink_.set_watchdog(w); }
+  void set_watchdog(control::LoopWatchdog* w) { sink_.set_watchdog(w); }
   /// Samples consumed so far, and the last one's tool error (for a status line; any thread).
   std::size_t count() const { return count_.load(std::memory_order_acquire); }
   double last_e() const { return last_e_.load(std::memory_order_relaxed); }

@@ -89,8 +89,8 @@ class RunStore {
   static bool plausible_id(const std::string& id);
 
  private:
-  struct Impl;
-  std::unique_ptr<Impl> impl_;
+  struct Database;
+  std::unique_ptr<Database> impl_;
 };
 
 }  // namespace armop

@@ -39,8 +39,8 @@ class SyntheticCamera {  // renders what a real camera would see; preallocates i
   int height() const;
 
  private:
-  struct Impl;
-  std::unique_ptr<Impl> impl_;
+  struct Renderer;
+  std::unique_ptr<Renderer> impl_;
 };
 
 }  // namespace armop::vision

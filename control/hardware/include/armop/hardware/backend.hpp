@@ -2,8 +2,6 @@
 // The hardware backends as one object each: a CanTransport, the PowerCube driver over it, and the
 // loop clock that paces on the transport's time. `emulated` adds the in-process virtual bus with
 // PowerCube emulators on the simulated plant (wall time, or simulated time for fast runs).
-// Also the loop watchdog: a thread outside the loop that halts the modules when the loop stops
-// ticking.
 #include <atomic>
 #include <chrono>
 #include <functional>
@@ -48,30 +46,6 @@ class TransportClock final : public control::LoopClock {
   double t0_ = 0.0;
 };
 
-/// Calls `on_stall` (once, on its own thread) when kick() has not been called for `timeout` while
-/// armed. Allocation-free kick().
-class LoopWatchdog {
- public:
-  LoopWatchdog(double timeout, std::function<void()> on_stall);
-  ~LoopWatchdog();
-  void arm() { kick(); armed_.store(true, std::memory_order_release); }
-  void disarm() { armed_.store(false, std::memory_order_release); }
-  void kick();
-  bool fired() const { return fired_.load(std::memory_order_acquire); }
-  /// After the robot was made safe and released again: a watchdog that fired may fire again.
-  void rearm() {
-    kick();
-    fired_.store(false, std::memory_order_release);
-  }
-
- private:
-  double timeout_;
-  std::function<void()> on_stall_;
-  std::atomic<std::int64_t> last_kick_ns_{0};
-  std::atomic<bool> armed_{false}, fired_{false}, quit_{false};
-  std::thread thread_;
-};
-
 struct HardwareBackendOptions {
   HardwareConfig hardware;
   /// emulated only: the plant, where it starts (true angles = encoder reading + offsets) and the
@@ -80,6 +54,9 @@ struct HardwareBackendOptions {
   Vec2 start_pose = Vec2::Zero();
   EmulatorOptions emulator;
   bool virtual_time = false;
+  /// With virtual_time: simulated time paced by the wall clock (PacedTime) instead of as fast as
+  /// the loop can go (ManualTime).
+  bool paced = false;
 };
 
 /// A PowerCube arm on one of the CAN backends, ready for a LoopRunner.

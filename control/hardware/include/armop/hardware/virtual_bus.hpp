@@ -52,6 +52,23 @@ class ManualTime final : public BusTime {
   std::atomic<double> t_{0.0};
 };
 
+/// Simulated time paced by the wall clock: it advances only as sleep_until() asks, never faster
+/// than the wall clock, and a stalled host delays it instead of making it jump (the lost wall
+/// time is not caught up). What the emulated modules see (their watchdogs, injected faults at a
+/// time) then depends on the loop's ticks alone, whatever the host does: `armop serve
+/// --virtual-time`, for tests and demonstrations on loaded machines.
+class PacedTime final : public BusTime {
+ public:
+  PacedTime();
+  double now() const override { return t_.load(std::memory_order_relaxed); }
+  void sleep_until(double t) override;
+
+ private:
+  std::atomic<double> t_{0.0};
+  double origin_;    // CLOCK_MONOTONIC at construction [s]
+  double lag_ = 0.0;  // wall time lost to stalls [s] (the sleeping thread's)
+};
+
 class VirtualBus;
 
 /// A participant answering from inside the delivery (an emulated module).

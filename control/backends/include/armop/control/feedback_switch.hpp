@@ -1,13 +1,13 @@
 #pragma once
 // The robot as the operator's loop sees it: the backend itself (the simulated plant, or the CAN
 // modules: encoder feedback) or, for a run with camera feedback, the run's camera decorator in
-// front of it (control::CameraFeedback: the synthetic camera renders the plant's true state at
+// front of it (CameraFeedback: the synthetic camera renders the plant's true state at
 // each exposure, the tracker measures it, the controller gets the angles; on the emulated
 // backend the decorator reads and commands the modules). One object for the loop's lifetime, so
 // that the LoopRunner and the wall clock keep their references; the loop thread switches between
 // runs (RunSession::attach() starts the camera's frame clock). Allocation-free.
 //
-// It also plays the modules' part for the loop watchdog (armop serve): when the loop thread stalls
+// It also plays the modules' part for the loop watchdog (control/loop, watchdog.hpp): when the loop thread stalls
 // longer than the scene's hardware.loop_watchdog, the watchdog's thread calls watchdog_halt() and
 // the arm's brakes engage at that moment, as PowerCube modules halt on the watchdog's HALT. The
 // plant lives on the loop's thread, so the loop applies it when it next integrates: the last
@@ -22,13 +22,13 @@
 #include "armop/control/loop.hpp"
 #include "armop/control/simulated_robot.hpp"
 
-namespace armop {
+namespace armop::control {
 
-class FeedbackSwitch final : public control::RobotBackend, public control::GroundTruth {
+class FeedbackSwitch final : public RobotBackend, public GroundTruth {
  public:
   /// The simulated plant. `loop_watchdog` [s]: the scene's hardware.loop_watchdog, for the
   /// fault's text.
-  explicit FeedbackSwitch(control::SimulatedRobot& plant, double loop_watchdog = 0.2)
+  explicit FeedbackSwitch(SimulatedRobot& plant, double loop_watchdog = 0.2)
       : base_(plant), plant_(&plant) {
     std::snprintf(watchdog_reason_, sizeof watchdog_reason_,
                   "the loop watchdog braked the arm: the loop did not tick for longer than "
@@ -36,9 +36,9 @@ class FeedbackSwitch final : public control::RobotBackend, public control::Groun
                   loop_watchdog);
   }
 
-  /// CAN modules: their own watchdog halts them (hardware::LoopWatchdog -> watchdog_halt()), the
+  /// CAN modules: their own watchdog halts them (LoopWatchdog -> watchdog_halt()), the
   /// transport's clock paces the loop; the truth, where there is one, is the backend's.
-  explicit FeedbackSwitch(control::RobotBackend& modules) : base_(modules) {}
+  explicit FeedbackSwitch(RobotBackend& modules) : base_(modules) {}
 
   /// Any thread (the loop watchdog's): the loop stalled; the brakes engage as of now.
   void watchdog_halt() {
@@ -49,7 +49,7 @@ class FeedbackSwitch final : public control::RobotBackend, public control::Groun
 
   /// Loop thread, between runs: the camera decorator for the next run, or nullptr for the
   /// backend's encoders.
-  void use(control::CameraFeedback* camera) { camera_ = camera; }
+  void use(CameraFeedback* camera) { camera_ = camera; }
   bool camera_active() const { return camera_ != nullptr; }
 
   /// The wall clock's plant (simulated backend): the decorator integrates the plant piecewise
@@ -67,20 +67,20 @@ class FeedbackSwitch final : public control::RobotBackend, public control::Groun
     integrate(dt);
   }
 
-  [[nodiscard]] control::RobotStatus read_state(control::JointState& out) override {
-    const control::RobotStatus s = active().read_state(out);
+  [[nodiscard]] RobotStatus read_state(JointState& out) override {
+    const RobotStatus s = active().read_state(out);
     if (halted_.load(std::memory_order_acquire)) {
       if (!braked_by_watchdog_) brake_for_watchdog();
-      return control::RobotStatus::Fault;
+      return RobotStatus::Fault;
     }
     return s;
   }
-  [[nodiscard]] control::RobotStatus apply_currents(const Vec2& u) override {
-    if (halted_.load(std::memory_order_acquire)) return control::RobotStatus::Fault;
+  [[nodiscard]] RobotStatus apply_currents(const Vec2& u) override {
+    if (halted_.load(std::memory_order_acquire)) return RobotStatus::Fault;
     return active().apply_currents(u);
   }
   void safe_stop() override { active().safe_stop(); }
-  [[nodiscard]] control::RobotStatus release() override {
+  [[nodiscard]] RobotStatus release() override {
     halted_.store(false, std::memory_order_release);
     braked_by_watchdog_ = false;
     return active().release();
@@ -93,8 +93,8 @@ class FeedbackSwitch final : public control::RobotBackend, public control::Groun
   Vec2 true_angles() const override { return plant_->true_angles(); }
 
  private:
-  control::RobotBackend& active() {
-    return camera_ != nullptr ? static_cast<control::RobotBackend&>(*camera_) : base_;
+  RobotBackend& active() {
+    return camera_ != nullptr ? static_cast<RobotBackend&>(*camera_) : base_;
   }
   static std::int64_t steady_ns() {
     return std::chrono::duration_cast<std::chrono::nanoseconds>(
@@ -113,13 +113,13 @@ class FeedbackSwitch final : public control::RobotBackend, public control::Groun
     braked_by_watchdog_ = true;
   }
 
-  control::RobotBackend& base_;
-  control::SimulatedRobot* plant_ = nullptr;  // the simulated backend's; nullptr on CAN
-  control::CameraFeedback* camera_ = nullptr;
+  RobotBackend& base_;
+  SimulatedRobot* plant_ = nullptr;  // the simulated backend's; nullptr on CAN
+  CameraFeedback* camera_ = nullptr;
   std::atomic<bool> halted_{false};
   std::atomic<std::int64_t> halt_ns_{0};
   bool braked_by_watchdog_ = false;  // loop thread
   char watchdog_reason_[160] = {};
 };
 
-}  // namespace armop
+}  // namespace armop::control

@@ -97,7 +97,8 @@ class SharedText {
     seq_.store(s + 1, std::memory_order_relaxed);
     std::atomic_thread_fence(std::memory_order_release);
     std::size_t i = 0;
-    for (; i + 1 < c_.size() && text[i] != '\0'; ++i) c_[i].store(text[i], std::memory_order_relaxed);
+    for (; i + 1 < c_.size() && text[i] != '\0'; ++i)
+      c_[i].store(text[i], std::memory_order_relaxed);
     c_[i].store('\0', std::memory_order_relaxed);
     seq_.store(s + 2, std::memory_order_release);
   }

@@ -20,7 +20,7 @@ using SharedEvent = std::shared_ptr<const EventHub::Event>;
 
 }  // namespace
 
-struct EventHub::Impl {
+struct EventHub::Queues {
   class Queue;
 
   const std::size_t max_subscribers;
@@ -30,13 +30,13 @@ struct EventHub::Impl {
   std::uint64_t seq = 0;
   bool closed = false;
 
-  Impl(std::size_t max_subs, std::size_t capacity)
+  Queues(std::size_t max_subs, std::size_t capacity)
       : max_subscribers(max_subs), queue_capacity(std::max<std::size_t>(capacity, 1)) {}
 };
 
-class EventHub::Impl::Queue final : public EventHub::Subscription {
+class EventHub::Queues::Queue final : public EventHub::Subscription {
  public:
-  explicit Queue(Impl& hub) : hub_(hub) {}
+  explicit Queue(Queues& hub) : hub_(hub) {}
 
   ~Queue() override {
     std::lock_guard lock(hub_.mutex);
@@ -86,7 +86,7 @@ class EventHub::Impl::Queue final : public EventHub::Subscription {
   }
 
  private:
-  Impl& hub_;
+  Queues& hub_;
   mutable std::mutex mutex_;  // guards events_, dropped_, closed_
   std::condition_variable cv_;
   std::deque<SharedEvent> events_;
@@ -95,7 +95,7 @@ class EventHub::Impl::Queue final : public EventHub::Subscription {
 };
 
 EventHub::EventHub(std::size_t max_subscribers, std::size_t queue_capacity)
-    : impl_(std::make_unique<Impl>(max_subscribers, queue_capacity)) {}
+    : impl_(std::make_unique<Queues>(max_subscribers, queue_capacity)) {}
 
 EventHub::~EventHub() { close(); }
 
@@ -103,7 +103,7 @@ std::unique_ptr<EventHub::Subscription> EventHub::subscribe() {
   std::lock_guard lock(impl_->mutex);
   // A closed hub is shutting down: refusing keeps a late client from waiting on nothing.
   if (impl_->closed || impl_->queues.size() >= impl_->max_subscribers) return nullptr;
-  auto queue = std::make_unique<Impl::Queue>(*impl_);
+  auto queue = std::make_unique<Queues::Queue>(*impl_);
   impl_->queues.push_back(queue.get());
   return queue;
 }

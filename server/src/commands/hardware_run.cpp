@@ -11,6 +11,7 @@
 #include <thread>
 
 #include "armop/control/loop.hpp"
+#include "armop/control/watchdog.hpp"
 #include "armop/hardware/backend.hpp"
 #include "armop/hardware/powercube_protocol.hpp"
 #include "armop/model/error.hpp"
@@ -85,6 +86,7 @@ BackendParts make_backend(const Scene& scene, const hardware::BackendSpec& spec,
   o.start_pose = options.start_pose;
   o.emulator.faults = options.faults;
   o.virtual_time = options.virtual_time;
+  o.paced = options.paced;
   b.hw = std::make_unique<hardware::HardwareBackend>(spec, scene.robot, options.dt, o);
   b.hw->driver().start();  // discovery, configuration check, setup, homing; the modules end halted
   b.robot = &b.hw->driver();
@@ -173,10 +175,10 @@ RunResult run_on_backend(const Scene& scene, const Trajectory& planned, const Ru
   runner.set_safe_stop(
       session_policy(scene, req.virtual_time ? LoopKind::VirtualRun : LoopKind::Live));
 
-  std::unique_ptr<hardware::LoopWatchdog> watchdog;
+  std::unique_ptr<control::LoopWatchdog> watchdog;
   if (hw && !req.virtual_time) {
     hardware::PowerCubeDriver* d = &hw->driver();
-    watchdog = std::make_unique<hardware::LoopWatchdog>(scene.hardware.loop_watchdog,
+    watchdog = std::make_unique<control::LoopWatchdog>(scene.hardware.loop_watchdog,
                                                         [d] { d->watchdog_halt(); });
     recorder.set_watchdog(watchdog.get());
   }

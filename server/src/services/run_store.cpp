@@ -133,7 +133,7 @@ class Stmt {
 
 }  // namespace
 
-struct RunStore::Impl {
+struct RunStore::Database {
   std::string db_path;
   sqlite3* db = nullptr;
   int lock_fd = -1;
@@ -148,7 +148,7 @@ struct RunStore::Impl {
   Stmt ins_run, fin_run, get_run, list_runs, del_run;
   Stmt last_k, ins_samples, count_samples, start_batch, get_samples;
 
-  ~Impl() {
+  ~Database() {
     // The Stmt members are finalized after this body runs; sqlite3_close_v2 defers the close
     // until the last of them is gone.
     if (db != nullptr) sqlite3_close_v2(db);
@@ -178,7 +178,7 @@ struct RunStore::Impl {
   // next caller finds it clean and no read transaction stays open.
   class Use {
    public:
-    Use(const Impl& impl, const Stmt& s) : impl_(impl), s_(s.get()) {}
+    Use(const Database& impl, const Stmt& s) : impl_(impl), s_(s.get()) {}
     Use(const Use&) = delete;
     Use& operator=(const Use&) = delete;
     ~Use() {
@@ -225,7 +225,7 @@ struct RunStore::Impl {
     void check(int rc) const {
       if (rc != SQLITE_OK) impl_.fail("cannot bind a value");
     }
-    const Impl& impl_;
+    const Database& impl_;
     sqlite3_stmt* s_;
   };
 
@@ -235,7 +235,7 @@ struct RunStore::Impl {
   // WAL mode never blocks a writer.
   class Tx {
    public:
-    Tx(const Impl& impl, const Stmt& begin_stmt) : impl_(impl) { Use(impl_, begin_stmt).run(); }
+    Tx(const Database& impl, const Stmt& begin_stmt) : impl_(impl) { Use(impl_, begin_stmt).run(); }
     Tx(const Tx&) = delete;
     Tx& operator=(const Tx&) = delete;
     ~Tx() {
@@ -250,7 +250,7 @@ struct RunStore::Impl {
     }
 
    private:
-    const Impl& impl_;
+    const Database& impl_;
     bool done_ = false;
   };
 
@@ -267,7 +267,7 @@ struct RunStore::Impl {
   std::string insert_with_new_id(std::string_view kind, Stmt& s, F bind_rest);
 };
 
-void RunStore::Impl::open(const std::string& data_dir) {
+void RunStore::Database::open(const std::string& data_dir) {
   make_private_dirs(data_dir);
   db_path = data_dir + "/armop.db";
 
@@ -323,7 +323,7 @@ void RunStore::Impl::open(const std::string& data_dir) {
   }
 }
 
-void RunStore::Impl::migrate() {
+void RunStore::Database::migrate() {
   exec("BEGIN IMMEDIATE");
   try {
     int version = 0;
@@ -373,7 +373,7 @@ void RunStore::Impl::migrate() {
   }
 }
 
-void RunStore::Impl::prepare_all() {
+void RunStore::Database::prepare_all() {
   prepare(begin_write, "BEGIN IMMEDIATE");
   prepare(begin_read, "BEGIN DEFERRED");
   prepare(commit, "COMMIT");
@@ -419,7 +419,7 @@ void RunStore::Impl::prepare_all() {
           "SELECT count,rows FROM samples WHERE run_id=?1 AND first_k>=?2 ORDER BY first_k");
 }
 
-void RunStore::Impl::abort_left_running() {
+void RunStore::Database::abort_left_running() {
   Stmt find, mark;
   prepare(find, "SELECT id FROM runs WHERE outcome='running' ORDER BY started_ms, rowid");
   prepare(mark,
@@ -437,7 +437,7 @@ void RunStore::Impl::abort_left_running() {
 }
 
 template <class F>
-std::string RunStore::Impl::insert_with_new_id(std::string_view kind, Stmt& s, F bind_rest) {
+std::string RunStore::Database::insert_with_new_id(std::string_view kind, Stmt& s, F bind_rest) {
   // 48 random bits make a collision improbable, not impossible; a primary-key clash retries.
   for (int attempt = 0;; ++attempt) {
     std::string id = new_id(kind);
@@ -450,7 +450,7 @@ std::string RunStore::Impl::insert_with_new_id(std::string_view kind, Stmt& s, F
   }
 }
 
-RunStore::RunStore(const std::string& data_dir) : impl_(std::make_unique<Impl>()) {
+RunStore::RunStore(const std::string& data_dir) : impl_(std::make_unique<Database>()) {
   impl_->open(data_dir);
 }
 
@@ -461,14 +461,14 @@ const std::vector<std::string>& RunStore::aborted_at_open() const { return impl_
 std::string RunStore::insert_path(const std::string& name, const std::string& svg,
                                   const std::string& info_json) {
   std::lock_guard lock(impl_->mu);
-  return impl_->insert_with_new_id("path", impl_->ins_path, [&](Impl::Use& u) {
+  return impl_->insert_with_new_id("path", impl_->ins_path, [&](Database::Use& u) {
     u.text(2, name).i64(3, now_ms()).text(4, svg).text(5, info_json);
   });
 }
 
 std::optional<StoredPath> RunStore::path(const std::string& id) const {
   std::lock_guard lock(impl_->mu);
-  Impl::Use u(*impl_, impl_->get_path);
+  Database::Use u(*impl_, impl_->get_path);
   u.text(1, id);
   if (!u.step()) return std::nullopt;
   return StoredPath{u.col_text(0), u.col_text(1), u.col_i64(2), u.col_text(3), u.col_text(4)};
@@ -476,7 +476,7 @@ std::optional<StoredPath> RunStore::path(const std::string& id) const {
 
 std::vector<StoredPath> RunStore::paths() const {
   std::lock_guard lock(impl_->mu);
-  Impl::Use u(*impl_, impl_->list_paths);
+  Database::Use u(*impl_, impl_->list_paths);
   std::vector<StoredPath> out;
   while (u.step()) out.push_back({u.col_text(0), u.col_text(1), u.col_i64(2), "", u.col_text(3)});
   return out;
@@ -484,14 +484,14 @@ std::vector<StoredPath> RunStore::paths() const {
 
 bool RunStore::delete_path(const std::string& id) {
   std::lock_guard lock(impl_->mu);
-  Impl::Use u(*impl_, impl_->del_path);
+  Database::Use u(*impl_, impl_->del_path);
   u.text(1, id).run();
   return u.changes() > 0;
 }
 
 std::string RunStore::insert_plan(const std::string& path_id, const std::string& request_json) {
   std::lock_guard lock(impl_->mu);
-  return impl_->insert_with_new_id("plan", impl_->ins_plan, [&](Impl::Use& u) {
+  return impl_->insert_with_new_id("plan", impl_->ins_plan, [&](Database::Use& u) {
     u.text(2, path_id).i64(3, now_ms()).text(4, request_json);
   });
 }
@@ -499,14 +499,14 @@ std::string RunStore::insert_plan(const std::string& path_id, const std::string&
 void RunStore::update_plan(const std::string& id, const std::string& status,
                            const std::string& result_json, const std::string& trajectory_csv) {
   std::lock_guard lock(impl_->mu);
-  Impl::Use u(*impl_, impl_->upd_plan);
+  Database::Use u(*impl_, impl_->upd_plan);
   u.text(1, id).text(2, status).text(3, result_json).text(4, trajectory_csv).run();
   if (u.changes() == 0) throw Error(ErrorKind::NotFound, "plan_id", "no plan " + id);
 }
 
 std::optional<StoredPlan> RunStore::plan(const std::string& id) const {
   std::lock_guard lock(impl_->mu);
-  Impl::Use u(*impl_, impl_->get_plan);
+  Database::Use u(*impl_, impl_->get_plan);
   u.text(1, id);
   if (!u.step()) return std::nullopt;
   return StoredPlan{u.col_text(0), u.col_text(1), u.col_i64(2), u.col_text(3),
@@ -515,7 +515,7 @@ std::optional<StoredPlan> RunStore::plan(const std::string& id) const {
 
 std::vector<StoredPlan> RunStore::plans() const {
   std::lock_guard lock(impl_->mu);
-  Impl::Use u(*impl_, impl_->list_plans);
+  Database::Use u(*impl_, impl_->list_plans);
   std::vector<StoredPlan> out;
   while (u.step()) {
     out.push_back(
@@ -526,7 +526,7 @@ std::vector<StoredPlan> RunStore::plans() const {
 
 bool RunStore::delete_plan(const std::string& id) {
   std::lock_guard lock(impl_->mu);
-  Impl::Use u(*impl_, impl_->del_plan);
+  Database::Use u(*impl_, impl_->del_plan);
   u.text(1, id).run();
   return u.changes() > 0;
 }
@@ -534,7 +534,7 @@ bool RunStore::delete_plan(const std::string& id) {
 std::string RunStore::insert_run(const std::string& plan_id, const std::string& settings_json,
                                  std::int64_t started_ms) {
   std::lock_guard lock(impl_->mu);
-  return impl_->insert_with_new_id("run", impl_->ins_run, [&](Impl::Use& u) {
+  return impl_->insert_with_new_id("run", impl_->ins_run, [&](Database::Use& u) {
     u.text(2, plan_id).text(3, settings_json).i64(4, started_ms);
   });
 }
@@ -553,10 +553,10 @@ void RunStore::append_samples(const std::string& run_id, std::span<const control
   for (std::size_t i = 0; i < rows.size(); ++i) encode_row(rows[i], blob.data() + i * kRecordBytes);
 
   std::lock_guard lock(impl_->mu);
-  Impl& m = *impl_;
-  Impl::Tx tx(m, m.begin_write);
+  Database& m = *impl_;
+  Database::Tx tx(m, m.begin_write);
   {
-    Impl::Use u(m, m.last_k);
+    Database::Use u(m, m.last_k);
     u.text(1, run_id);
     if (u.step() && rows.front().k <= static_cast<std::uint32_t>(u.col_i64(0))) {
       throw Error(ErrorKind::InvalidRequest, "k",
@@ -565,11 +565,11 @@ void RunStore::append_samples(const std::string& run_id, std::span<const control
     }
   }
   {
-    Impl::Use u(m, m.count_samples);
+    Database::Use u(m, m.count_samples);
     u.text(1, run_id).i64(2, static_cast<std::int64_t>(rows.size())).i64(3, now_ms()).run();
     if (u.changes() == 0) throw Error(ErrorKind::NotFound, "run_id", "no run " + run_id);
   }
-  Impl::Use(m, m.ins_samples)
+  Database::Use(m, m.ins_samples)
       .text(1, run_id)
       .i64(2, rows.front().k)
       .i64(3, rows.back().k)
@@ -583,24 +583,24 @@ void RunStore::finish_run(const std::string& id, const std::string& outcome,
                           const std::string& stop_reason, const std::string& metrics_json,
                           std::int64_t ended_ms) {
   std::lock_guard lock(impl_->mu);
-  Impl::Use u(*impl_, impl_->fin_run);
+  Database::Use u(*impl_, impl_->fin_run);
   u.text(1, id).text(2, outcome).text(3, stop_reason).text(4, metrics_json).i64(5, ended_ms).run();
   if (u.changes() == 0) throw Error(ErrorKind::NotFound, "run_id", "no run " + id);
 }
 
 std::optional<StoredRun> RunStore::run(const std::string& id) const {
   std::lock_guard lock(impl_->mu);
-  Impl::Use u(*impl_, impl_->get_run);
+  Database::Use u(*impl_, impl_->get_run);
   u.text(1, id);
   if (!u.step()) return std::nullopt;
-  return Impl::run_from(u);
+  return Database::run_from(u);
 }
 
 std::vector<StoredRun> RunStore::runs() const {
   std::lock_guard lock(impl_->mu);
-  Impl::Use u(*impl_, impl_->list_runs);
+  Database::Use u(*impl_, impl_->list_runs);
   std::vector<StoredRun> out;
-  while (u.step()) out.push_back(Impl::run_from(u));
+  while (u.step()) out.push_back(Database::run_from(u));
   return out;
 }
 
@@ -609,17 +609,17 @@ std::vector<control::RunLogRow> RunStore::samples(const std::string& run_id, std
   std::vector<control::RunLogRow> out;
   if (limit == 0) return out;
   std::lock_guard lock(impl_->mu);
-  const Impl& m = *impl_;
+  const Database& m = *impl_;
   // Both queries in one read transaction, so a batch committed between them cannot be half seen.
-  Impl::Tx tx(m, m.begin_read);
+  Database::Tx tx(m, m.begin_read);
   std::int64_t start = 0;
   {
-    Impl::Use u(m, m.start_batch);
+    Database::Use u(m, m.start_batch);
     u.text(1, run_id).i64(2, from);
     if (u.step()) start = u.col_i64(0);
   }
   {
-    Impl::Use u(m, m.get_samples);
+    Database::Use u(m, m.get_samples);
     u.text(1, run_id).i64(2, start);
     while (out.size() < limit && u.step()) {
       const std::int64_t count = u.col_i64(0);
@@ -642,7 +642,7 @@ std::vector<control::RunLogRow> RunStore::samples(const std::string& run_id, std
 
 bool RunStore::delete_run(const std::string& id) {
   std::lock_guard lock(impl_->mu);
-  Impl::Use u(*impl_, impl_->del_run);
+  Database::Use u(*impl_, impl_->del_run);
   u.text(1, id).run();
   return u.changes() > 0;
 }

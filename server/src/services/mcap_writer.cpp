@@ -113,7 +113,7 @@ struct MetadataIndexEntry {
 
 }  // namespace
 
-struct McapWriter::Impl {
+struct McapWriter::Encoder {
   std::size_t chunk_size;
   bool finished = false;
   std::string out;  // the file so far: magic, header and every closed chunk and metadata record
@@ -178,7 +178,7 @@ struct McapWriter::Impl {
 };
 
 McapWriter::McapWriter(std::string library, std::size_t chunk_size)
-    : impl_(std::make_unique<Impl>()) {
+    : impl_(std::make_unique<Encoder>()) {
   impl_->chunk_size = chunk_size == 0 ? 1 : chunk_size;
   impl_->out.append(kMagic);
   std::string h;
@@ -193,7 +193,7 @@ McapWriter& McapWriter::operator=(McapWriter&&) noexcept = default;
 
 std::uint16_t McapWriter::add_json_channel(const std::string& topic, const std::string& schema_name,
                                            const std::string& json_schema) {
-  Impl& w = *impl_;
+  Encoder& w = *impl_;
   w.require_open("add_json_channel");
   if (w.topics.count(topic) != 0) {
     throw std::invalid_argument("MCAP: topic '" + topic + "' is already registered");
@@ -233,7 +233,7 @@ std::uint16_t McapWriter::add_json_channel(const std::string& topic, const std::
 
 void McapWriter::add_metadata(const std::string& name,
                               const std::map<std::string, std::string>& values) {
-  Impl& w = *impl_;
+  Encoder& w = *impl_;
   w.require_open("add_metadata");
   // Metadata may not live inside a chunk; written straight to the data section, it lands before
   // the open chunk, which is still allowed (the spec orders nothing between them).
@@ -247,7 +247,7 @@ void McapWriter::add_metadata(const std::string& name,
 }
 
 void McapWriter::write(std::uint16_t channel, std::uint64_t log_time_ns, std::string_view json) {
-  Impl& w = *impl_;
+  Encoder& w = *impl_;
   w.require_open("write");
   if (channel == 0 || channel > w.sequence.size()) {
     throw std::invalid_argument("MCAP: unknown channel id " + std::to_string(channel) + " (" +
@@ -283,7 +283,7 @@ void McapWriter::write(std::uint16_t channel, std::uint64_t log_time_ns, std::st
 }
 
 std::string McapWriter::finish() {
-  Impl& w = *impl_;
+  Encoder& w = *impl_;
   w.require_open("finish");
   w.finished = true;
   w.close_chunk();

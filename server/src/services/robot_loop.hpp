@@ -22,18 +22,19 @@
 #include <thread>
 #include <vector>
 
+#include "../http/documents.hpp"
 #include "armop/control/baselines.hpp"
+#include "armop/control/feedback_switch.hpp"
 #include "armop/control/loop.hpp"
 #include "armop/control/spsc_ring.hpp"
+#include "armop/control/watchdog.hpp"
 #include "armop/hardware/backend.hpp"
 #include "armop/server/event_hub.hpp"
 #include "armop/server/hardware_run.hpp"
 #include "armop/server/operator.hpp"
 #include "armop/server/run_session.hpp"
 #include "armop/server/run_store.hpp"
-#include "feedback_switch.hpp"
 #include "loop_state.hpp"
-#include "../http/documents.hpp"
 
 namespace armop {
 
@@ -135,7 +136,7 @@ class RobotLoop {
   };
   static LoopStall parse_loop_stall(const std::vector<std::string>& faults);
   static BackendParts make_backend(const Scene& scene, const OperatorOptions& options,
-                                   std::unique_ptr<FeedbackSwitch>& feedback_switch);
+                                   std::unique_ptr<control::FeedbackSwitch>& feedback_switch);
 
   // The CAN backends start halted (setup leaves the modules on their brakes), and so does the
   // simulated arm under server.idle: brake.
@@ -159,7 +160,7 @@ class RobotLoop {
   LoopStall loop_stall_;  // injected (loop thread after start)
 
   // The robot and its loop (loop thread only, after start).
-  std::unique_ptr<FeedbackSwitch> feedback_switch_;  // encoders or the run's camera
+  std::unique_ptr<control::FeedbackSwitch> feedback_switch_;  // encoders or the run's camera
   BackendParts backend_;
   bool camera_feedback_offered_ = false;  // a simulated plant for the synthetic camera to render
   control::RobotBackend& robot_;
@@ -174,7 +175,7 @@ class RobotLoop {
   /// Halts the robot (the modules' HALT, the simulated arm's brakes) when the loop thread does
   /// not tick for the scene's hardware.loop_watchdog while it commands the arm (running or
   /// holding). The loop kicks it every tick and disarms it around its blocking setup calls.
-  std::unique_ptr<hardware::LoopWatchdog> watchdog_;
+  std::unique_ptr<control::LoopWatchdog> watchdog_;
 
   // Mailbox (callers -> loop): lock-free.
   std::atomic<ActiveRun*> pending_{nullptr};

@@ -56,8 +56,8 @@ class SyntheticProducer final : public FrameProducer {
     const auto due = last_ + std::chrono::duration_cast<SteadyClock::duration>(
                                  std::chrono::duration<double>(period_));
     while (SteadyClock::now() < due && !stop.load(std::memory_order_relaxed)) {
-      std::this_thread::sleep_for(std::min<SteadyClock::duration>(
-          due - SteadyClock::now(), std::chrono::milliseconds(20)));
+      std::this_thread::sleep_for(
+          std::min<SteadyClock::duration>(due - SteadyClock::now(), std::chrono::milliseconds(20)));
     }
     if (stop.load(std::memory_order_relaxed)) return false;
     last_ = SteadyClock::now();
@@ -148,9 +148,12 @@ std::string scene_camera_source(const Scene& scene) {
   return scene.camera ? camera_setup_of(scene).source : "none";
 }
 
-struct CameraService::Impl {
-  Impl(const Scene& scene, const CameraServiceOptions& options, ArmTruthReader truth)
-      : setup(camera_setup_of(scene)), model(scene.robot), spec(options.spec), tracker(setup, model) {
+struct CameraService::Worker {
+  Worker(const Scene& scene, const CameraServiceOptions& options, ArmTruthReader truth)
+      : setup(camera_setup_of(scene)),
+        model(scene.robot),
+        spec(options.spec),
+        tracker(setup, model) {
     if (spec == "synthetic") {
       producer = std::make_unique<SyntheticProducer>(setup, model, std::move(truth),
                                                      options.max_synthetic_rate);
@@ -192,7 +195,7 @@ struct CameraService::Impl {
   std::thread thread;
 };
 
-void CameraService::Impl::run() {
+void CameraService::Worker::run() {
   auto last_frame = SteadyClock::now();
   bool first = true;
   while (!quit.load(std::memory_order_relaxed)) {
@@ -230,7 +233,7 @@ void CameraService::Impl::run() {
 
 CameraService::CameraService(const Scene& scene, const CameraServiceOptions& options,
                              ArmTruthReader truth)
-    : impl_(std::make_unique<Impl>(scene, options, std::move(truth))) {}
+    : impl_(std::make_unique<Worker>(scene, options, std::move(truth))) {}
 
 CameraService::~CameraService() { stop(); }
 
@@ -240,7 +243,7 @@ void CameraService::stop() {
 }
 
 CameraReport CameraService::status() const {
-  const Impl& s = *impl_;
+  const Worker& s = *impl_;
   std::lock_guard<std::mutex> lock(s.mutex);
   const vision::VisionMeasurement& m = s.measurement;
   CameraReport r;
@@ -264,13 +267,13 @@ CameraReport CameraService::status() const {
   for (std::size_t i = 0; i < 3; ++i) {
     if (m.found[i]) mm.markers[i] = m.pixels[i];
   }
-  r.times = CameraReport::Times{s.acquire.value,   s.convert.value,   s.threshold.value,
+  r.times = CameraReport::Times{s.acquire.value,    s.convert.value,   s.threshold.value,
                                 s.morphology.value, s.centroids.value, s.pose.value};
   return r;
 }
 
 std::optional<std::string> CameraService::snapshot_jpeg(bool annotate) const {
-  const Impl& s = *impl_;
+  const Worker& s = *impl_;
   const int kind = annotate ? 1 : 0;
   std::lock_guard<std::mutex> encoding(s.jpeg_mutex);
   cv::Mat image;
@@ -300,7 +303,7 @@ std::optional<std::string> CameraService::snapshot_jpeg(bool annotate) const {
 }
 
 CameraService::CycleTimes CameraService::cycle_times() const {
-  const Impl& s = *impl_;
+  const Worker& s = *impl_;
   std::lock_guard<std::mutex> lock(s.mutex);
   if (s.frames == 0) return {};
   return {s.acquire.value + s.convert.value,

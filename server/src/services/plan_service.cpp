@@ -10,8 +10,7 @@
 
 namespace armop {
 
-PlanService::PlanService(const Scene& scene, RunStore& store, EventHub& hub,
-                         std::size_t max_queued)
+PlanService::PlanService(const Scene& scene, RunStore& store, EventHub& hub, std::size_t max_queued)
     : scene_(scene), store_(store), hub_(hub), max_queued_(max_queued) {
   thread_ = std::thread([this] { planner_main(); });
 }
@@ -167,7 +166,8 @@ std::shared_ptr<const Trajectory> PlanService::trajectory(const std::string& id)
     traj = std::make_shared<const Trajectory>(
         parse_trajectory_csv(plan->trajectory_csv, "plan " + id));
   } catch (const std::exception& e) {
-    throw Error(ErrorKind::Io, "plan_id", std::string("the stored plan is unreadable: ") + e.what());
+    throw Error(ErrorKind::Io, "plan_id",
+                std::string("the stored plan is unreadable: ") + e.what());
   }
   keep(id, traj);
   return traj;

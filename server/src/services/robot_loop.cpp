@@ -62,8 +62,9 @@ RobotLoop::LoopStall RobotLoop::parse_loop_stall(const std::vector<std::string>&
     if (!is_loop_stall(f)) continue;
     auto bad = [&f](const std::string& why) {
       throw Error(ErrorKind::InvalidRequest, "fault",
-                  "'" + f + "': " + why + " (loop-stall=DURATION[,after=TIME], e.g. "
-                  "loop-stall=1s,after=2s)");
+                  "'" + f + "': " + why +
+                      " (loop-stall=DURATION[,after=TIME], e.g. "
+                      "loop-stall=1s,after=2s)");
     };
     if (stall.duration > 0.0) bad("only one loop-stall may be given");
     std::vector<std::string> parts;
@@ -87,7 +88,7 @@ RobotLoop::LoopStall RobotLoop::parse_loop_stall(const std::vector<std::string>&
 }
 
 BackendParts RobotLoop::make_backend(const Scene& scene, const OperatorOptions& opts,
-                                     std::unique_ptr<FeedbackSwitch>& feedback_switch) {
+                                     std::unique_ptr<control::FeedbackSwitch>& feedback_switch) {
   const hardware::BackendSpec spec =
       hardware::BackendSpec::parse(opts.backend == "simulated" ? "sim" : opts.backend);
   BackendOptions o;
@@ -96,13 +97,21 @@ BackendParts RobotLoop::make_backend(const Scene& scene, const OperatorOptions& 
     if (!is_loop_stall(f)) bus_faults.push_back(f);
   }
   o.faults = parse_faults(spec, bus_faults);
+  if (opts.virtual_time && spec.kind != hardware::BackendSpec::Kind::Emulated) {
+    throw Error(ErrorKind::InvalidRequest, "virtual_time",
+                "simulated time needs the emulated backend (--backend emulated); the simulated "
+                "arm's server loop and real modules run in wall-clock time");
+  }
+  o.virtual_time = opts.virtual_time;
+  o.paced = true;  // the server's loop lives on: its time must not run away
   o.dt = scene.control.dt;
   o.start_pose = start_pose(scene);  // the emulated arm rests in its rest pose
   BackendParts b = ::armop::make_backend(scene, spec, o);
   if (b.sim) {
     // The loop drives the plant through the switch, so that a run may close the loop through
     // the camera; the wall clock advances whichever is active.
-    feedback_switch = std::make_unique<FeedbackSwitch>(*b.sim, scene.hardware.loop_watchdog);
+    feedback_switch =
+        std::make_unique<control::FeedbackSwitch>(*b.sim, scene.hardware.loop_watchdog);
     b.sim_clock = std::make_unique<control::WallClock>(*feedback_switch, o.dt);
     b.robot = feedback_switch.get();
     b.truth = feedback_switch.get();
@@ -110,7 +119,7 @@ BackendParts RobotLoop::make_backend(const Scene& scene, const OperatorOptions& 
   } else {
     // The modules through the switch too: a run may close the loop through the camera rendering
     // the emulated plant (session_camera()).
-    feedback_switch = std::make_unique<FeedbackSwitch>(b.hw->driver());
+    feedback_switch = std::make_unique<control::FeedbackSwitch>(b.hw->driver());
     b.robot = feedback_switch.get();
   }
   return b;
@@ -155,10 +164,12 @@ RobotLoop::RobotLoop(const Scene& scene, const OperatorOptions& options, RunStor
     last_stop_reason_ = "run " + id + " was aborted: the server ended while it ran";
   }
   const double dog_timeout = scene.hardware.loop_watchdog;
-  if (FeedbackSwitch* fs = backend_.sim ? feedback_switch_.get() : nullptr) {
-    watchdog_ = std::make_unique<hardware::LoopWatchdog>(dog_timeout, [fs] { fs->watchdog_halt(); });
+  if (options.virtual_time) {
+    // Simulated time stands while the loop stalls: no watchdog (nothing moves meanwhile).
+  } else if (control::FeedbackSwitch* fs = backend_.sim ? feedback_switch_.get() : nullptr) {
+    watchdog_ = std::make_unique<control::LoopWatchdog>(dog_timeout, [fs] { fs->watchdog_halt(); });
   } else if (hardware::PowerCubeDriver* d = driver_) {
-    watchdog_ = std::make_unique<hardware::LoopWatchdog>(dog_timeout, [d] { d->watchdog_halt(); });
+    watchdog_ = std::make_unique<control::LoopWatchdog>(dog_timeout, [d] { d->watchdog_halt(); });
   }
   // What the loop starts in, so that a status read before its first tick tells the truth.
   publish_snapshot(starts_braked() ? RobotMode::Braked : RobotMode::Holding);
@@ -367,8 +378,8 @@ void RobotLoop::loop_main() {
     if (run->stop_ticks == 0) run->stop_after = runner_.run_samples();
     feedback_switch_->use(nullptr);
     run->session->detach();
-    post_end(
-        {run, control::LoopStatus::Stopped, "stopped: the server shut down", runner_.run_samples()});
+    post_end({run, control::LoopStatus::Stopped, "stopped: the server shut down",
+              runner_.run_samples()});
   }
   if (watchdog_) watchdog_->disarm();
   loop_exited_.store(true, std::memory_order_release);
@@ -509,8 +520,9 @@ std::vector<ModuleReport> RobotLoop::modules(const StateSnapshot::Values& v) con
 ModuleReport RobotLoop::module_command(ModuleCommandKind kind, int id) {
   if (driver_ == nullptr) {
     throw Error(ErrorKind::NotFound, "id",
-                "the " + backend_.description + " has no modules (start armop serve with a CAN "
-                "backend: --backend emulated | socketcan:IF | socketcand:HOST:PORT)");
+                "the " + backend_.description +
+                    " has no modules (start armop serve with a CAN "
+                    "backend: --backend emulated | socketcan:IF | socketcand:HOST:PORT)");
   }
   if (id != scene_.hardware.modules[0] && id != scene_.hardware.modules[1]) {
     throw Error(ErrorKind::NotFound, "id",
@@ -553,8 +565,8 @@ ModuleReport RobotLoop::module_command(ModuleCommandKind kind, int id) {
   }
   if (!cmd.error.empty()) {
     throw Error(ErrorKind::Conflict, "id",
-                std::string(kind == ModuleCommandKind::Reset ? "reset" : "homing") +
-                    " of module " + std::to_string(id) + " failed: " + cmd.error);
+                std::string(kind == ModuleCommandKind::Reset ? "reset" : "homing") + " of module " +
+                    std::to_string(id) + " failed: " + cmd.error);
   }
   // The loop publishes its snapshot after the command: wait for one that has it.
   const auto ticks = static_cast<std::uint64_t>(snapshot_.read()[StateSnapshot::TICKS]);

@@ -15,6 +15,7 @@
 #include "armop/model/error.hpp"
 #include "armop/model/kinematics.hpp"
 #include "armop/control/closed_loop.hpp"
+#include "armop/control/watchdog.hpp"
 #include "armop/planner/trajectory_planner.hpp"
 #include "armop/server/vision_feedback.hpp"
 
@@ -141,7 +142,7 @@ void RunSession::detach() {
 }
 
 control::LoopStatus RunSession::run(control::LoopRunner& runner, const std::stop_token& stop,
-                                    hardware::LoopWatchdog* watchdog) {
+                                    control::LoopWatchdog* watchdog) {
   attach();
   if (watchdog != nullptr) watchdog->arm();
   const control::LoopStatus status = runner.run(program_, stop);

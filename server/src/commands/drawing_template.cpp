@@ -9,6 +9,7 @@
 #include "armop/model/kinematics.hpp"
 #include "armop/model/workspace.hpp"
 #include "armop/planner/svg.hpp"
+#include "armop/planner/svg_writer.hpp"
 #include "armop/vision/plane_rectification.hpp"
 
 namespace armop {
@@ -22,172 +23,16 @@ constexpr double kThinLine = 0.0006;
 constexpr double kLine = 0.0015;
 constexpr double kBoundaryStep = 0.25 * RobotParams::kDegToRad;  // ≤ 3.3 mm chord at full reach
 
-std::string num(double v) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%.3f", v);
-  std::string s = buf;
-  s.erase(s.find_last_not_of('0') + 1);
-  if (s.back() == '.') s.pop_back();
-  return s == "-0" ? "0" : s;
-}
-
-std::string escaped(std::string_view text) {
-  std::string out;
-  for (char c : text) {
-    switch (c) {
-      case '&':
-        out += "&amp;";
-        break;
-      case '<':
-        out += "&lt;";
-        break;
-      case '>':
-        out += "&gt;";
-        break;
-      case '"':
-        out += "&quot;";
-        break;  // attributes here are always in double quotes
-      default:
-        // XML 1.0 forbids most control characters even as references.
-        if (static_cast<unsigned char>(c) >= 0x20 || c == '\t' || c == '\n') out += c;
-    }
-  }
-  return out;
-}
-
-std::string base64(std::string_view bytes) {
-  static constexpr char kAlphabet[] =
-      "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
-  std::string out;
-  out.reserve((bytes.size() + 2) / 3 * 4);
-  std::size_t i = 0;
-  for (; i + 2 < bytes.size(); i += 3) {
-    const auto a = static_cast<unsigned char>(bytes[i]),
-               b = static_cast<unsigned char>(bytes[i + 1]),
-               c = static_cast<unsigned char>(bytes[i + 2]);
-    out += kAlphabet[a >> 2];
-    out += kAlphabet[((a & 3) << 4) | (b >> 4)];
-    out += kAlphabet[((b & 15) << 2) | (c >> 6)];
-    out += kAlphabet[c & 63];
-  }
-  if (const std::size_t rest = bytes.size() - i; rest > 0) {
-    const auto a = static_cast<unsigned char>(bytes[i]);
-    const auto b = rest == 2 ? static_cast<unsigned char>(bytes[i + 1]) : 0u;
-    out += kAlphabet[a >> 2];
-    out += kAlphabet[((a & 3) << 4) | (b >> 4)];
-    out += rest == 2 ? kAlphabet[(b & 15) << 2] : '=';
-    out += '=';
-  }
-  return out;
-}
-
+using planner::base64;
+using planner::svg_number;
+using planner::SvgWriter;
+using planner::xml_escaped;
 // The template's width/height in mm equal its viewBox size, so its own user unit is 1 mm.
 constexpr double kTemplateUnit = 1e-3;  // [m]
-
-// The scene's drawing mapping, run backwards to place world things in the template.
-struct UserMapping {
-  planner::DrawingMapping drawing;
-  double scale;  // metres per user unit, the same on both axes
-
-  explicit UserMapping(const DrawingSettings& d)
-      : drawing{d.origin, d.scale},
-        scale(drawing.metres_per_unit(Vec2::Constant(kTemplateUnit)).x()) {}
-  Vec2 user(const Vec2& world) const {
-    return drawing.to_drawing(world, Vec2::Constant(kTemplateUnit));
-  }
-  double length(double metres) const { return metres / scale; }
-  std::string point(const Vec2& world) const {
-    const Vec2 u = user(world);
-    return num(u.x()) + "," + num(u.y());
-  }
-};
-
-// Appends SVG elements; coordinates are world metres, converted on the way out.
-class SvgWriter {
- public:
-  explicit SvgWriter(const UserMapping& m) : m_(m) {}
-
-  void raw(std::string_view text) { out_ += text; }
-
-  // Locked, and marked for the importer: template content is never a candidate path.
-  void open_template_layer(const std::string& id, const std::string& label) {
-    out_ += "  <g id=\"" + id + "\" inkscape:groupmode=\"layer\" inkscape:label=\"" +
-            escaped(label) + "\" sodipodi:insensitive=\"true\" armop:role=\"template\">\n";
-  }
-  void close_layer() { out_ += "  </g>\n"; }
-
-  // A dense polyline, closed if `closed`.
-  void polyline(const std::vector<Vec2>& points, bool closed, const std::string& style,
-                const std::string& id = {}, const std::string& label = {}) {
-    if (points.size() < 2) return;
-    std::string d = "M ";
-    d += m_.point(points.front());
-    for (std::size_t i = 1; i < points.size(); ++i) (d += ' ') += m_.point(points[i]);
-    if (closed) d += " Z";
-    path(d, style, id, label);
-  }
-
-  void line(const Vec2& a, const Vec2& b, const std::string& style) {
-    const Vec2 ua = m_.user(a), ub = m_.user(b);
-    out_ += "    <line x1=\"" + num(ua.x()) + "\" y1=\"" + num(ua.y()) + "\" x2=\"" + num(ub.x()) +
-            "\" y2=\"" + num(ub.y()) + "\" style=\"" + style + "\"/>\n";
-  }
-
-  void circle(const Vec2& centre, double radius, const std::string& style,
-              const std::string& label = {}) {
-    const Vec2 c = m_.user(centre);
-    out_ += "    <circle cx=\"" + num(c.x()) + "\" cy=\"" + num(c.y()) + "\" r=\"" +
-            num(m_.length(radius)) + "\" style=\"" + style + "\"" + label_attribute(label) + "/>\n";
-  }
-
-  // `corner` is the top-left in the drawing (max world y).
-  void rect(const Vec2& corner, double width, double height, const std::string& style) {
-    const Vec2 c = m_.user(corner);
-    out_ += "    <rect x=\"" + num(c.x()) + "\" y=\"" + num(c.y()) + "\" width=\"" +
-            num(m_.length(width)) + "\" height=\"" + num(m_.length(height)) + "\" style=\"" +
-            style + "\"/>\n";
-  }
-
-  void path(const std::string& d, const std::string& style, const std::string& id = {},
-            const std::string& label = {}) {
-    out_ += "    <path";
-    if (!id.empty()) out_ += " id=\"" + id + "\"";
-    out_ += label_attribute(label) + " style=\"" + style + "\" d=\"" + d + "\"/>\n";
-  }
-
-  // anchor: start, middle or end.
-  void text(const Vec2& at, const std::string& content, double size, const char* anchor = "start",
-            const std::string& fill = "#333333") {
-    const Vec2 u = m_.user(at);
-    out_ += "    <text x=\"" + num(u.x()) + "\" y=\"" + num(u.y()) +
-            "\" style=\"font-family:sans-serif;font-size:" + num(m_.length(size)) +
-            "px;text-anchor:" + anchor + ";fill:" + fill + "\">" + escaped(content) + "</text>\n";
-  }
-
-  // A circle as two arcs, for an even-odd annulus in one path.
-  std::string circle_data(const Vec2& centre, double radius) const {
-    const Vec2 c = m_.user(centre);
-    const std::string r = num(m_.length(radius));
-    const std::string right = num(c.x() + m_.length(radius)) + "," + num(c.y());
-    const std::string left = num(c.x() - m_.length(radius)) + "," + num(c.y());
-    return "M " + right + " A " + r + " " + r + " 0 1 0 " + left + " A " + r + " " + r + " 0 1 0 " +
-           right + " Z";
-  }
-
-  const UserMapping& mapping() const { return m_; }
-  std::string take() { return std::move(out_); }
-
- private:
-  static std::string label_attribute(const std::string& label) {
-    return label.empty() ? std::string() : " inkscape:label=\"" + escaped(label) + "\"";
-  }
-
-  UserMapping m_;
-  std::string out_;
-};
+using UserMapping = planner::SvgUserMapping;
 
 std::string outline(const std::string& colour, double width_user) {
-  return "stroke:" + colour + ";stroke-width:" + num(width_user);
+  return "stroke:" + colour + ";stroke-width:" + svg_number(width_user);
 }
 
 std::string stroke(const std::string& colour, double width_user, const std::string& extra = {}) {
@@ -222,10 +67,11 @@ void snapshot_layer(SvgWriter& w, const Scene& scene, const TemplateRequest& req
   const double width = plane.width / request.snapshot_resolution;
   const double height = plane.height / request.snapshot_resolution;
   w.open_template_layer("layer_snapshot", "Camera snapshot");
-  w.raw("    <image id=\"snapshot\" x=\"" + num(corner.x()) + "\" y=\"" + num(corner.y()) +
-        "\" width=\"" + num(m.length(width)) + "\" height=\"" + num(m.length(height)) +
-        "\" preserveAspectRatio=\"none\" inkscape:label=\"" + escaped(request.snapshot_name) +
-        "\" xlink:href=\"data:image/png;base64," + base64(png) + "\"/>\n");
+  w.raw("    <image id=\"snapshot\" x=\"" + svg_number(corner.x()) + "\" y=\"" +
+        svg_number(corner.y()) + "\" width=\"" + svg_number(m.length(width)) + "\" height=\"" +
+        svg_number(m.length(height)) + "\" preserveAspectRatio=\"none\" inkscape:label=\"" +
+        xml_escaped(request.snapshot_name) + "\" xlink:href=\"data:image/png;base64," +
+        base64(png) + "\"/>\n");
   w.close_layer();
 }
 
@@ -241,14 +87,15 @@ void grid_layer(SvgWriter& w, const Eigen::AlignedBox2d& rect, double step) {
     const double x = k * step;
     w.line({x, rect.min().y()}, {x, rect.max().y()}, k == 0 ? axis : k % 2 ? minor : major);
     if (k % 2 == 0 && k != 0) {
-      w.text({x, -1.6 * kFontSize}, num(x * 1e3), kFontSize, "middle", "#606060");
+      w.text({x, -1.6 * kFontSize}, svg_number(x * 1e3), kFontSize, "middle", "#606060");
     }
   }
   for (long k = first(rect.min().y()); k <= last(rect.max().y()); ++k) {
     const double y = k * step;
     w.line({rect.min().x(), y}, {rect.max().x(), y}, k == 0 ? axis : k % 2 ? minor : major);
     if (k % 2 == 0 && k != 0) {
-      w.text({-0.5 * kFontSize, y - 0.35 * kFontSize}, num(y * 1e3), kFontSize, "end", "#606060");
+      w.text({-0.5 * kFontSize, y - 0.35 * kFontSize}, svg_number(y * 1e3), kFontSize, "end",
+             "#606060");
     }
   }
   w.text({rect.max().x() - 0.2 * step, 0.6 * kFontSize}, "x [mm]", kFontSize, "end", "#606060");
@@ -272,7 +119,8 @@ void workspace_layer(SvgWriter& w, const Scene& scene) {
     for (double r : {margin.outer, margin.inner}) {
       w.circle(shoulder, r,
                stroke("#e08a00", m.length(kThinLine),
-                      ";stroke-dasharray:" + num(m.length(0.006)) + "," + num(m.length(0.004))),
+                      ";stroke-dasharray:" + svg_number(m.length(0.006)) + "," +
+                          svg_number(m.length(0.004))),
                "singularity margin");
     }
   }
@@ -294,7 +142,8 @@ void limits_layer(SvgWriter& w, const Scene& scene) {
   w.polyline(joint_limit_boundary(p, p.elbow == Elbow::Up ? Elbow::Down : Elbow::Up, kBoundaryStep),
              true,
              stroke("#909090", m.length(kThinLine),
-                    ";stroke-dasharray:" + num(m.length(0.004)) + "," + num(m.length(0.003))),
+                    ";stroke-dasharray:" + svg_number(m.length(0.004)) + "," +
+                        svg_number(m.length(0.003))),
              "limits_other", std::string("elbow ") + other(p.elbow) + " (other branch)");
   w.polyline(joint_limit_boundary(p, p.elbow, kBoundaryStep), true,
              "fill:#2e9d4a;fill-opacity:0.12;" + outline("#2e9d4a", m.length(kLine)), "limits",
@@ -348,8 +197,8 @@ void arm_layer(SvgWriter& w, const RobotParams& p) {
   w.text({0.5 * base_width + 0.005, -base_height}, "base (0, 0)", kFontSize);
   const Vec2 shoulder = shoulder_position(p);
   w.circle(shoulder, 0.015, "fill:#505050;" + outline("#000000", m.length(kLine)), "shoulder");
-  w.text(shoulder + Vec2(0.025, -0.3 * kFontSize), "shoulder (0, " + num(p.l0 * 1e3) + ") mm",
-         kFontSize);
+  w.text(shoulder + Vec2(0.025, -0.3 * kFontSize),
+         "shoulder (0, " + svg_number(p.l0 * 1e3) + ") mm", kFontSize);
   w.close_layer();
 }
 
@@ -366,9 +215,9 @@ void notes_layer(SvgWriter& w, const Scene& scene, const TemplateRequest& reques
         "1 user unit = 1 mm: a stroke at (x, y) is followed at world (x mm, -y mm); "
         "the grid is labelled in world mm, y up.");
   } else {
-    lines.push_back("A stroke at user (x, y) is followed at world (" + num(m.drawing.origin.x()) +
-                    " + " + num(m.scale) + " x, " + num(m.drawing.origin.y()) + " - " +
-                    num(m.scale) +
+    lines.push_back("A stroke at user (x, y) is followed at world (" +
+                    svg_number(m.drawing.origin.x()) + " + " + svg_number(m.scale) + " x, " +
+                    svg_number(m.drawing.origin.y()) + " - " + svg_number(m.scale) +
                     " y) m (the scene's drawing mapping); the grid is labelled in world mm.");
   }
   lines.push_back(
@@ -445,14 +294,15 @@ Eigen::AlignedBox2d template_world_rect(const Scene& scene, double grid_step) {
 std::string drawing_template_svg(const Scene& scene, const TemplateRequest& request) {
   check_request(request);
   const bool default_mapping = scene.drawing.origin.isZero() && !scene.drawing.scale;
-  const UserMapping m(scene.drawing);
+  const UserMapping m(planner::DrawingMapping{scene.drawing.origin, scene.drawing.scale},
+                      kTemplateUnit);
   const Eigen::AlignedBox2d rect = template_world_rect(scene, request.grid_step);
   const Vec2 top_left = m.user(Vec2(rect.min().x(), rect.max().y()));
   const Vec2 size = rect.sizes() / m.scale;
 
   SvgWriter w(m);
   w.raw("<?xml version=\"1.0\" encoding=\"UTF-8\" standalone=\"no\"?>\n");
-  w.raw("<!-- armop drawing template for scene " + escaped(scene.name) +
+  w.raw("<!-- armop drawing template for scene " + xml_escaped(scene.name) +
         ", written by `armop template`. The layers marked armop:role=\"template\" are ignored "
         "by `armop plan`; draw into \"draw here\". -->\n");
   // Width and height in mm equal to the viewBox size: one user unit is one mm of paper, which is
@@ -464,9 +314,10 @@ std::string drawing_template_svg(const Scene& scene, const TemplateRequest& requ
       "   xmlns:inkscape=\"http://www.inkscape.org/namespaces/inkscape\"\n"
       "   xmlns:armop=\"" +
       std::string(planner::kArmopNamespace) + "\"\n" + "   version=\"1.1\" width=\"" +
-      num(size.x()) + "mm\" height=\"" + num(size.y()) + "mm\" viewBox=\"" + num(top_left.x()) +
-      " " + num(top_left.y()) + " " + num(size.x()) + " " + num(size.y()) + "\">\n");
-  w.raw("  <title>armop drawing template: " + escaped(scene.name) + "</title>\n");
+      svg_number(size.x()) + "mm\" height=\"" + svg_number(size.y()) + "mm\" viewBox=\"" +
+      svg_number(top_left.x()) + " " + svg_number(top_left.y()) + " " + svg_number(size.x()) + " " +
+      svg_number(size.y()) + "\">\n");
+  w.raw("  <title>armop drawing template: " + xml_escaped(scene.name) + "</title>\n");
   w.raw(
       "  <sodipodi:namedview id=\"namedview\" pagecolor=\"#ffffff\" bordercolor=\"#666666\" "
       "inkscape:document-units=\"mm\" inkscape:current-layer=\"draw_here\"/>\n");

@@ -35,9 +35,9 @@ void RobotLoop::flush(ActiveRun* run, std::vector<RunLogRow>& rows, control::Run
     max_e_live_.store(max_e, std::memory_order_relaxed);
     last_e_live_.store(rows.back().e_ee, std::memory_order_relaxed);
   }
-  hub_.publish("samples",
-               http::samples_event(run->id, rows, run->loop_start_ns.load(std::memory_order_acquire),
-                                   run->dt(), wall_ns()));
+  hub_.publish("samples", http::samples_event(run->id, rows,
+                                              run->loop_start_ns.load(std::memory_order_acquire),
+                                              run->dt(), wall_ns()));
   rows.clear();
 }
 
@@ -61,16 +61,16 @@ void RobotLoop::record_end(const RunEnd& end, std::vector<RunLogRow>& rows) {
   std::string outcome = control::to_string(end.status);
   std::string reason = end.reason != nullptr ? end.reason : "";
   if (!end.run->storage_error.empty()) {
-    reason = "storing samples failed (" + end.run->storage_error + "): the run was " +
-             outcome + " safely" + (reason.empty() ? "" : " (" + reason + ")");
+    reason = "storing samples failed (" + end.run->storage_error + "): the run was " + outcome +
+             " safely" + (reason.empty() ? "" : " (" + reason + ")");
   }
   const control::CameraFeedback* camera = end.run->session->camera_backend();
   control::CameraFeedbackStats camera_stats;
   if (camera != nullptr) camera_stats = camera->stats();
   std::optional<http::StopSequence> stop;
   if (end.status != control::LoopStatus::Completed) stop = stop_sequence(*end.run);
-  const std::string metrics = http::run_metrics(summary, camera != nullptr ? &camera_stats : nullptr,
-                                                stop ? &*stop : nullptr);
+  const std::string metrics = http::run_metrics(
+      summary, camera != nullptr ? &camera_stats : nullptr, stop ? &*stop : nullptr);
   const std::int64_t ended = wall_ms();
   try {
     store_.finish_run(end.run->id, outcome, reason, metrics, ended);
