@@ -2,10 +2,10 @@
 
 #include <cmath>
 #include <sstream>
-#include <stdexcept>
 
 #include "armop/model/config_reader.hpp"
 #include "armop/model/dynamics.hpp"
+#include "armop/model/error.hpp"
 
 namespace armop::control {
 namespace {
@@ -48,7 +48,8 @@ double elapsed_since(bool& started, double& t_prev, double t, double dt) {
 
 FeedForwardController::FeedForwardController(const RobotParams& model, Trajectory traj)
     : u_max_(model.u_max), traj_(std::move(traj)) {
-  if (traj_.samples.empty()) throw std::invalid_argument("feed-forward: empty trajectory");
+  if (traj_.samples.empty())
+    throw Error(ErrorKind::InvalidInput, "samples", "feed-forward: empty trajectory");
 }
 
 StepStatus FeedForwardController::step(const JointState& meas, ControlTick& out) {
@@ -66,15 +67,15 @@ void PidConfig::validate() const {
       std::ostringstream os;
       os << "pid." << name << ": expected two finite gains >= 0, got [" << v[0] << ", " << v[1]
          << "]";
-      throw std::invalid_argument(os.str());
+      throw Error(ErrorKind::InvalidRequest, name, os.str());
     }
   };
   check("kp", kp);
   check("ki", ki);
   check("kd", kd);
   if (!(tracking_time > 0.0)) {
-    throw std::invalid_argument("pid.tracking_time: expected > 0 s, got " +
-                                std::to_string(tracking_time));
+    throw Error(ErrorKind::InvalidRequest, "tracking_time",
+                "pid.tracking_time: expected > 0 s, got " + std::to_string(tracking_time));
   }
 }
 
@@ -93,7 +94,8 @@ PidConfig load_pid_config(const ConfigNode& n) {
 PidController::PidController(const RobotParams& model, Trajectory traj, const PidConfig& cfg)
     : cfg_(cfg), u_max_(model.u_max), traj_(std::move(traj)) {
   cfg_.validate();
-  if (traj_.samples.empty()) throw std::invalid_argument("pid: empty trajectory");
+  if (traj_.samples.empty())
+    throw Error(ErrorKind::InvalidInput, "samples", "pid: empty trajectory");
 }
 
 void PidController::reset() {
@@ -115,7 +117,7 @@ StepStatus PidController::step(const JointState& meas, ControlTick& out) {
 HoldController::HoldController(const RobotParams& model, const PidConfig& cfg, double dt)
     : cfg_(cfg), u_max_(model.u_max), dt_(dt), model_(model) {
   cfg_.validate();
-  if (!(dt > 0.0)) throw std::invalid_argument("hold: expected a period > 0 s");
+  if (!(dt > 0.0)) throw Error(ErrorKind::InvalidRequest, "dt", "hold: expected a period > 0 s");
   set_target(Vec2::Zero());
 }
 

@@ -4,9 +4,9 @@
 #include <algorithm>
 #include <cmath>
 #include <sstream>
-#include <stdexcept>
 
 #include "armop/model/dynamics.hpp"
+#include "armop/model/error.hpp"
 
 namespace armop::control {
 
@@ -14,7 +14,7 @@ void EstimatorConfig::validate() const {
   auto bad = [](const char* name, double v, const char* expect) {
     std::ostringstream os;
     os << "control.estimator." << name << ": expected " << expect << ", got " << v;
-    throw std::invalid_argument(os.str());
+    throw Error(ErrorKind::InvalidRequest, name, os.str());
   };
   auto positive = [&](const char* name, double v) {
     if (!(v > 0.0) || !std::isfinite(v)) bad(name, v, "a finite value > 0");
@@ -31,7 +31,8 @@ void EstimatorConfig::validate() const {
 StateEstimator::StateEstimator(const RobotParams& model, double dt, const EstimatorConfig& cfg)
     : model_(model), dt_(dt), cfg_(cfg) {
   if (!(dt > 0.0) || !std::isfinite(dt)) {
-    throw std::invalid_argument("StateEstimator: expected dt > 0 s, got " + std::to_string(dt));
+    throw Error(ErrorKind::InvalidRequest, "dt",
+                "StateEstimator: expected dt > 0 s, got " + std::to_string(dt));
   }
   cfg_.validate();
   substeps_ = static_cast<int>(std::ceil(dt / cfg_.max_substep - 1e-9));

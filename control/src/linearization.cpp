@@ -2,11 +2,11 @@
 
 #include <Eigen/LU>
 #include <cmath>
-#include <stdexcept>
 #include <string>
 #include <unsupported/Eigen/MatrixFunctions>
 
 #include "armop/model/dynamics.hpp"
+#include "armop/model/error.hpp"
 
 namespace armop::control {
 
@@ -27,10 +27,11 @@ void discretize_zoh(const Mat4& A, const Mat42& B, const Vec4& f, double dt, Mat
 LtvModel::LtvModel(const RobotParams& model, const Trajectory& traj,
                    const LinearizationOptions& opts)
     : dt_(traj.dt) {
-  if (traj.samples.empty()) throw std::invalid_argument("LtvModel: the trajectory has no samples");
+  if (traj.samples.empty())
+    throw Error(ErrorKind::InvalidInput, "samples", "LtvModel: the trajectory has no samples");
   if (!(traj.dt > 0.0) || !std::isfinite(traj.dt)) {
-    throw std::invalid_argument("LtvModel: expected a sample period dt > 0 s, got " +
-                                std::to_string(traj.dt));
+    throw Error(ErrorKind::InvalidInput, "dt",
+                "LtvModel: expected a sample period dt > 0 s, got " + std::to_string(traj.dt));
   }
   const std::size_t K = traj.samples.size();
   samples_.resize(K);
@@ -39,8 +40,8 @@ LtvModel::LtvModel(const RobotParams& model, const Trajectory& traj,
     s.x_des = traj.state(k);
     s.u_ff = traj.samples[k].u_ff;
     if (!s.x_des.allFinite() || !s.u_ff.allFinite()) {
-      throw std::invalid_argument("LtvModel: trajectory sample " + std::to_string(k) +
-                                  " is not finite");
+      throw Error(ErrorKind::InvalidInput, "samples",
+                  "LtvModel: trajectory sample " + std::to_string(k) + " is not finite");
     }
     state_jacobians(model, s.x_des, s.u_ff, s.A, s.B);
     if (opts.dissipative_friction) {

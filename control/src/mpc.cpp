@@ -4,8 +4,9 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
-#include <stdexcept>
 #include <string>
+
+#include "armop/model/error.hpp"
 
 namespace armop::control {
 namespace {
@@ -15,12 +16,13 @@ constexpr double kInf = std::numeric_limits<double>::infinity();
 // Validated before any member is built from it.
 const MpcConfig& checked(const MpcConfig& cfg, const Trajectory& traj) {
   cfg.validate();
-  if (traj.samples.empty()) throw std::invalid_argument("MpcController: empty trajectory");
+  if (traj.samples.empty())
+    throw Error(ErrorKind::InvalidInput, "samples", "MpcController: empty trajectory");
   if (!(std::abs(traj.dt - cfg.dt) <= 1e-9 * std::max(1.0, cfg.dt))) {
-    throw std::invalid_argument(
-        "MpcController: control.dt must equal the trajectory's sample "
-        "period: expected " +
-        std::to_string(traj.dt) + " s, got " + std::to_string(cfg.dt) + " s");
+    throw Error(ErrorKind::InvalidRequest, "dt",
+                "MpcController: control.dt must equal the trajectory's sample "
+                "period: expected " +
+                    std::to_string(traj.dt) + " s, got " + std::to_string(cfg.dt) + " s");
   }
   return cfg;
 }
@@ -122,7 +124,8 @@ void MpcController::build_riccati_table() {
     if (change <= 1e-12 * std::max(1.0, P.cwiseAbs().maxCoeff())) break;
   }
   if (!P.allFinite()) {
-    throw std::invalid_argument(
+    throw Error(
+        ErrorKind::Infeasible, "terminal_cost",
         "control.terminal_cost: riccati: the Riccati equation of the final sample has no finite "
         "solution with these weights");
   }

@@ -8,6 +8,7 @@
 
 #include "armop/control/mpc.hpp"
 #include "armop/model/config_reader.hpp"
+#include "armop/model/error.hpp"
 
 namespace armop::control {
 namespace {
@@ -80,14 +81,12 @@ std::optional<Problem> first_problem(const MpcConfig& c) {
   }
   try {
     c.estimator.validate();
-  } catch (const std::invalid_argument& e) {
-    // The estimator's message already names its key under control.estimator.
-    std::string what = e.what();
-    const std::string prefix = "control.";
+  } catch (const Error& e) {
+    // The estimator's message already names its key ("control.estimator.<field>: ...").
+    const std::string what = e.what();
     const std::size_t colon = what.find(": ");
-    std::string key = what.substr(0, colon);
-    if (key.rfind(prefix, 0) == 0) key = key.substr(prefix.size());
-    return Problem{key, colon == std::string::npos ? what : what.substr(colon + 2)};
+    return Problem{"estimator." + e.field(),
+                   colon == std::string::npos ? what : what.substr(colon + 2)};
   }
   return std::nullopt;
 }
@@ -168,7 +167,7 @@ MpcConfig MpcConfig::paper() {
 
 void MpcConfig::validate() const {
   if (const std::optional<Problem> p = first_problem(*this)) {
-    throw std::invalid_argument("control." + p->key + ": " + p->message);
+    throw Error(ErrorKind::InvalidRequest, p->key, "control." + p->key + ": " + p->message);
   }
 }
 

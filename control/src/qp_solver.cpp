@@ -4,8 +4,9 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
-#include <stdexcept>
 #include <string>
+
+#include "armop/model/error.hpp"
 
 // Goldfarb-Idnani dual active-set method. Notation (Goldfarb & Idnani 1983):
 //   every constraint is written n^T w >= b (upper sides negated),
@@ -91,24 +92,25 @@ std::string_view outcome_name(QpStatus status) noexcept {
 QpSolver::QpSolver(Eigen::Index max_variables, Eigen::Index max_constraints, QpSettings settings)
     : max_n_(max_variables), max_m_(max_constraints), settings_(settings) {
   if (max_variables < 1) {
-    throw std::invalid_argument("QpSolver: max_variables must be >= 1, got " +
-                                std::to_string(max_variables));
+    throw Error(ErrorKind::InvalidRequest, "max_variables",
+                "QpSolver: max_variables must be >= 1, got " + std::to_string(max_variables));
   }
   if (max_constraints < 0) {
-    throw std::invalid_argument("QpSolver: max_constraints must be >= 0, got " +
-                                std::to_string(max_constraints));
+    throw Error(ErrorKind::InvalidRequest, "max_constraints",
+                "QpSolver: max_constraints must be >= 0, got " + std::to_string(max_constraints));
   }
   if (settings.max_iterations < 0) {
-    throw std::invalid_argument("QpSolver: max_iterations must be >= 0, got " +
-                                std::to_string(settings.max_iterations));
+    throw Error(
+        ErrorKind::InvalidRequest, "max_iterations",
+        "QpSolver: max_iterations must be >= 0, got " + std::to_string(settings.max_iterations));
   }
   if (!(settings.primal_tolerance > 0.0) || !(settings.dependence_tolerance > 0.0) ||
       !(settings.symmetry_tolerance >= 0.0)) {
-    throw std::invalid_argument(
-        "QpSolver: tolerances must be positive (symmetry_tolerance >= 0), got primal " +
-        std::to_string(settings.primal_tolerance) + ", dependence " +
-        std::to_string(settings.dependence_tolerance) + ", symmetry " +
-        std::to_string(settings.symmetry_tolerance));
+    throw Error(ErrorKind::InvalidRequest, "",
+                "QpSolver: tolerances must be positive (symmetry_tolerance >= 0), got primal " +
+                    std::to_string(settings.primal_tolerance) + ", dependence " +
+                    std::to_string(settings.dependence_tolerance) + ", symmetry " +
+                    std::to_string(settings.symmetry_tolerance));
   }
   const Eigen::Index n = max_n_;
   const Eigen::Index m = max_m_;

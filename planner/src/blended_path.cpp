@@ -2,8 +2,9 @@
 
 #include <algorithm>
 #include <cmath>
-#include <stdexcept>
 #include <string>
+
+#include "armop/model/error.hpp"
 
 namespace armop::planner {
 namespace {
@@ -38,24 +39,27 @@ BlendedPath::BlendedPath(const Polyline& poly, double max_deviation,
                          const std::vector<std::size_t>& stops,
                          const std::vector<double>& max_reach) {
   if (poly.size() < 2) {
-    throw std::invalid_argument("BlendedPath: expected >= 2 points, got " +
-                                std::to_string(poly.size()));
+    throw Error(ErrorKind::InvalidRequest, "points",
+                "BlendedPath: expected >= 2 points, got " + std::to_string(poly.size()));
   }
   if (!(max_deviation >= 0.0) || !std::isfinite(max_deviation)) {
-    throw std::invalid_argument("BlendedPath: max_deviation must be finite and >= 0, got " +
-                                std::to_string(max_deviation));
+    throw Error(
+        ErrorKind::InvalidRequest, "max_deviation",
+        "BlendedPath: max_deviation must be finite and >= 0, got " + std::to_string(max_deviation));
   }
   const std::size_t n = poly.size();
   if (!max_reach.empty() && max_reach.size() != n) {
-    throw std::invalid_argument("BlendedPath: max_reach needs one entry per vertex");
+    throw Error(ErrorKind::InvalidRequest, "max_reach",
+                "BlendedPath: max_reach needs one entry per vertex");
   }
   std::vector<double> leg(n - 1), src(n, 0.0);
   std::vector<Vector2d> dir(n - 1);
   for (std::size_t k = 0; k + 1 < n; ++k) {
     leg[k] = (poly[k + 1] - poly[k]).norm();
     if (!(leg[k] > 0.0) || !poly[k].allFinite() || !poly[k + 1].allFinite()) {
-      throw std::invalid_argument("BlendedPath: points " + std::to_string(k) + " and " +
-                                  std::to_string(k + 1) + " must be finite and distinct");
+      throw Error(ErrorKind::InvalidRequest, "points",
+                  "BlendedPath: points " + std::to_string(k) + " and " + std::to_string(k + 1) +
+                      " must be finite and distinct");
     }
     dir[k] = (poly[k + 1] - poly[k]) / leg[k];
     src[k + 1] = src[k] + leg[k];
@@ -78,7 +82,8 @@ BlendedPath::BlendedPath(const Polyline& poly, double max_deviation,
     const double half = 0.5 * a;
     const double by_deviation = max_deviation * std::tan(half) / (1.0 / std::cos(half) - 1.0);
     const double by_reach = max_reach.empty() ? by_deviation : max_reach[k];
-    if (!(by_reach >= 0.0)) throw std::invalid_argument("BlendedPath: max_reach must be >= 0");
+    if (!(by_reach >= 0.0))
+      throw Error(ErrorKind::InvalidRequest, "max_reach", "BlendedPath: max_reach must be >= 0");
     d[k] = std::min({by_deviation, by_reach, 0.5 * leg[k - 1], 0.5 * leg[k]});
     if (!(d[k] > 0.0)) sharp[k] = true;  // a corner without an arc: the path stops there
   }
@@ -158,7 +163,8 @@ double BlendedPath::source_arc_length(double s) const {
 
 std::vector<double> BlendedPath::grid(double max_step, double max_turn) const {
   if (!(max_step > 0.0) || !(max_turn > 0.0)) {
-    throw std::invalid_argument("BlendedPath::grid: max_step and max_turn must be > 0");
+    throw Error(ErrorKind::InvalidRequest, "",
+                "BlendedPath::grid: max_step and max_turn must be > 0");
   }
   std::vector<double> g{0.0};
   for (std::size_t i = 0; i < primitives_.size(); ++i) {

@@ -20,6 +20,7 @@
 #include <limits>
 #include <map>
 
+#include "armop/model/error.hpp"
 #include "armop/model/kinematics.hpp"
 
 namespace armop::planner {
@@ -31,16 +32,16 @@ double ArmCollisionGeometry::slab_half_thickness() const {
 void ArmCollisionGeometry::validate() const {
   const auto check = [](double v, const char* what) {
     if (!(v >= 0.0) || !std::isfinite(v) || v > 1.0) {
-      throw std::invalid_argument(std::string(what) + ": expected 0 <= value <= 1 m, got " +
-                                  std::to_string(v));
+      throw Error(ErrorKind::InvalidRequest, what,
+                  std::string(what) + ": expected 0 <= value <= 1 m, got " + std::to_string(v));
     }
   };
   check(link_radius[0], "link_radius[0]");
   check(link_radius[1], "link_radius[1]");
   check(tool_radius, "tool_radius");
   if (!(margin > 0.0) || !(margin <= 0.5)) {
-    throw std::invalid_argument("margin: expected 0 < value <= 0.5 m, got " +
-                                std::to_string(margin));
+    throw Error(ErrorKind::InvalidRequest, "margin",
+                "margin: expected 0 < value <= 0.5 m, got " + std::to_string(margin));
   }
 }
 

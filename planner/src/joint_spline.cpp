@@ -4,10 +4,10 @@
 #include <algorithm>
 #include <cmath>
 #include <sstream>
-#include <stdexcept>
 #include <string>
 #include <utility>
 
+#include "armop/model/error.hpp"
 #include "joint_spline_internal.hpp"
 
 namespace armop::planner {
@@ -17,7 +17,8 @@ JointSpline::JointSpline() : pieces_(1), knot_times_{0.0, 0.0}, waypoint_times_{
 JointSpline::JointSpline(std::vector<CubicPiece> pieces, std::vector<double> waypoint_times)
     : pieces_(std::move(pieces)), waypoint_times_(std::move(waypoint_times)) {
   if (pieces_.empty()) {
-    throw std::invalid_argument("JointSpline: expected at least 1 piece, got 0");
+    throw Error(ErrorKind::InvalidRequest, "pieces",
+                "JointSpline: expected at least 1 piece, got 0");
   }
   knot_times_.reserve(pieces_.size() + 1);
   knot_times_.push_back(0.0);
@@ -28,14 +29,14 @@ JointSpline::JointSpline(std::vector<CubicPiece> pieces, std::vector<double> way
       msg << "JointSpline: piece " << p
           << " must have a finite duration >= 0 and finite coefficients, got duration "
           << piece.duration;
-      throw std::invalid_argument(msg.str());
+      throw Error(ErrorKind::InvalidRequest, "pieces", msg.str());
     }
     knot_times_.push_back(knot_times_.back() + piece.duration);
   }
   for (double t : waypoint_times_) {
     if (!std::isfinite(t)) {
-      throw std::invalid_argument("JointSpline: waypoint times must be finite, got " +
-                                  std::to_string(t));
+      throw Error(ErrorKind::InvalidRequest, "waypoint_times",
+                  "JointSpline: waypoint times must be finite, got " + std::to_string(t));
     }
   }
 }
@@ -59,15 +60,16 @@ namespace detail {
 
 void validate_waypoints(const std::vector<Eigen::Vector2d>& waypoints, const char* where) {
   if (waypoints.size() < 2) {
-    throw std::invalid_argument(std::string(where) + ": expected at least 2 waypoints, got " +
-                                std::to_string(waypoints.size()));
+    throw Error(ErrorKind::InvalidRequest, "waypoints",
+                std::string(where) + ": expected at least 2 waypoints, got " +
+                    std::to_string(waypoints.size()));
   }
   for (std::size_t j = 0; j < waypoints.size(); ++j) {
     if (!waypoints[j].allFinite()) {
       std::ostringstream msg;
       msg << where << ": waypoint " << j << " must be finite, got (" << waypoints[j](0) << ", "
           << waypoints[j](1) << ")";
-      throw std::invalid_argument(msg.str());
+      throw Error(ErrorKind::InvalidRequest, "waypoints", msg.str());
     }
   }
 }
@@ -80,7 +82,7 @@ void validate_limits(const JointLimits& limits, const char* where) {
       std::ostringstream msg;
       msg << where << ": limits." << name << " must be finite and > 0 for every joint, got ("
           << (*v)(0) << ", " << (*v)(1) << ")";
-      throw std::invalid_argument(msg.str());
+      throw Error(ErrorKind::InvalidRequest, "limits", msg.str());
     }
   }
 }
@@ -123,8 +125,8 @@ double segment_utilisation(const SplineSolver& solver, const JointLimits& limits
 
 JointSpline stretched_in_time(const JointSpline& spline, double factor) {
   if (!std::isfinite(factor) || !(factor > 0.0)) {
-    throw std::invalid_argument("stretched_in_time: factor must be finite and > 0, got " +
-                                std::to_string(factor));
+    throw Error(ErrorKind::InvalidRequest, "factor",
+                "stretched_in_time: factor must be finite and > 0, got " + std::to_string(factor));
   }
   std::vector<CubicPiece> pieces = spline.pieces();
   for (CubicPiece& p : pieces) {

@@ -9,11 +9,11 @@
 
 namespace armop::planner::detail {
 
-/// Throws std::invalid_argument unless there are >= 2 waypoints, all finite. `where` prefixes the
+/// Throws Error{InvalidRequest} unless there are >= 2 waypoints, all finite. `where` prefixes the
 /// message.
 void validate_waypoints(const std::vector<Eigen::Vector2d>& waypoints, const char* where);
 
-/// Throws std::invalid_argument unless every limit is finite and > 0. `where` prefixes the message.
+/// Throws Error{InvalidRequest} unless every limit is finite and > 0. `where` prefixes the message.
 void validate_limits(const JointLimits& limits, const char* where);
 
 /// Exact maxima over one piece of |qd_i| [rad/s] and |qdd_i| [rad/s^2], per joint.

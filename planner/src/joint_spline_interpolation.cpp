@@ -11,9 +11,9 @@
 // dominant, so the Thomas algorithm needs no pivoting.
 #include <cmath>
 #include <sstream>
-#include <stdexcept>
 #include <utility>
 
+#include "armop/model/error.hpp"
 #include "armop/planner/joint_spline.hpp"
 #include "joint_spline_internal.hpp"
 
@@ -22,8 +22,8 @@ namespace detail {
 
 SplineSolver::SplineSolver(std::vector<Eigen::Vector2d> points) : points_(std::move(points)) {
   if (points_.size() < 2) {
-    throw std::invalid_argument("SplineSolver: expected at least 2 points, got " +
-                                std::to_string(points_.size()));
+    throw Error(ErrorKind::InvalidRequest, "points",
+                "SplineSolver: expected at least 2 points, got " + std::to_string(points_.size()));
   }
   const std::size_t n = points_.size() + 1;  // pieces
   h_.resize(n);
@@ -123,7 +123,7 @@ JointSpline build_joint_spline(const std::vector<Eigen::Vector2d>& waypoints,
     std::ostringstream msg;
     msg << "build_joint_spline: expected " << waypoints.size() - 1
         << " segment durations (one per pair of waypoints), got " << segment_durations.size();
-    throw std::invalid_argument(msg.str());
+    throw Error(ErrorKind::InvalidRequest, "segment_durations", msg.str());
   }
   // Zero-duration segments collapse their two (identical) waypoints into one knot.
   std::vector<Eigen::Vector2d> points{waypoints.front()};
@@ -136,7 +136,7 @@ JointSpline build_joint_spline(const std::vector<Eigen::Vector2d>& waypoints,
       std::ostringstream msg;
       msg << "build_joint_spline: segment duration " << k << " must be finite and > 0"
           << (same ? " or 0 (its waypoints are identical)" : "") << ", got " << t;
-      throw std::invalid_argument(msg.str());
+      throw Error(ErrorKind::InvalidRequest, "segment_durations", msg.str());
     }
     waypoint_times.push_back(waypoint_times.back() + t);
     if (t > 0.0) {

@@ -26,7 +26,6 @@
 #include <limits>
 #include <numeric>
 #include <sstream>
-#include <stdexcept>
 #include <utility>
 
 #include "armop/model/error.hpp"
@@ -244,9 +243,9 @@ void validate(const std::vector<Eigen::Vector2d>& waypoints, const JointLimits& 
     }
   }
   if (options.max_iterations < 0) {
-    throw std::invalid_argument(std::string(kWhere) +
-                                ": options.max_iterations must be >= 0, got " +
-                                std::to_string(options.max_iterations));
+    throw Error(ErrorKind::InvalidRequest, "max_iterations",
+                std::string(kWhere) + ": options.max_iterations must be >= 0, got " +
+                    std::to_string(options.max_iterations));
   }
 }
 

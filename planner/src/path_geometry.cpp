@@ -2,8 +2,9 @@
 
 #include <algorithm>
 #include <cmath>
-#include <stdexcept>
 #include <string>
+
+#include "armop/model/error.hpp"
 
 namespace armop::planner {
 namespace {
@@ -43,8 +44,9 @@ class PolylineBuilder {
   void add(const Vector2d& p) {
     if (!out_.empty() && out_.back() == p) return;
     if (out_.size() >= kMaxPolylinePoints) {
-      throw std::invalid_argument("flatten: more than " + std::to_string(kMaxPolylinePoints) +
-                                  " points; max_chord_error is too small for this path");
+      throw Error(ErrorKind::InvalidRequest, "max_chord_error",
+                  "flatten: more than " + std::to_string(kMaxPolylinePoints) +
+                      " points; max_chord_error is too small for this path");
     }
     out_.push_back(p);
   }
@@ -85,7 +87,8 @@ void flatten_cubic(const CubicSegment& c, double tol, PolylineBuilder& out) {
 }
 
 void check_polyline(std::span<const Vector2d> polyline, const char* who) {
-  if (polyline.empty()) throw std::invalid_argument(std::string(who) + ": empty polyline");
+  if (polyline.empty())
+    throw Error(ErrorKind::InvalidRequest, "polyline", std::string(who) + ": empty polyline");
 }
 
 // Cumulative arc length at each vertex.
@@ -163,14 +166,16 @@ Segment transformed(const Segment& segment, const Eigen::Affine2d& transform) {
 
 Polyline flatten(std::span<const Segment> segments, double max_chord_error) {
   if (!std::isfinite(max_chord_error) || max_chord_error <= 0.0) {
-    throw std::invalid_argument("flatten: max_chord_error must be finite and > 0, got " +
-                                std::to_string(max_chord_error));
+    throw Error(
+        ErrorKind::InvalidRequest, "max_chord_error",
+        "flatten: max_chord_error must be finite and > 0, got " + std::to_string(max_chord_error));
   }
   Polyline out;
   PolylineBuilder builder(out);
   for (const Segment& segment : segments) {
     if (!all_finite(segment)) {
-      throw std::invalid_argument("flatten: segment with a non-finite point");
+      throw Error(ErrorKind::InvalidRequest, "segments",
+                  "flatten: segment with a non-finite point");
     }
     builder.add(start_point(segment));
     if (const auto* line = std::get_if<LineSegment>(&segment)) {
@@ -191,7 +196,8 @@ double arc_length(std::span<const Vector2d> polyline) {
 Polyline resample_count(std::span<const Vector2d> polyline, std::size_t count) {
   check_polyline(polyline, "resample_count");
   if (count < 2) {
-    throw std::invalid_argument("resample_count: count must be >= 2, got " + std::to_string(count));
+    throw Error(ErrorKind::InvalidRequest, "count",
+                "resample_count: count must be >= 2, got " + std::to_string(count));
   }
   const std::vector<double> s = cumulative_lengths(polyline);
   const double total = s.back();
@@ -209,16 +215,17 @@ Polyline resample_count(std::span<const Vector2d> polyline, std::size_t count) {
 Polyline resample_spacing(std::span<const Vector2d> polyline, double spacing) {
   check_polyline(polyline, "resample_spacing");
   if (!std::isfinite(spacing) || spacing <= 0.0) {
-    throw std::invalid_argument("resample_spacing: spacing must be finite and > 0, got " +
-                                std::to_string(spacing));
+    throw Error(ErrorKind::InvalidRequest, "spacing",
+                "resample_spacing: spacing must be finite and > 0, got " + std::to_string(spacing));
   }
   const std::vector<double> s = cumulative_lengths(polyline);
   const double total = s.back();
   const double intervals = std::floor(total / spacing);
   if (!(intervals < static_cast<double>(kMaxPolylinePoints))) {
-    throw std::invalid_argument("resample_spacing: spacing " + std::to_string(spacing) +
-                                " gives more than " + std::to_string(kMaxPolylinePoints) +
-                                " points over length " + std::to_string(total));
+    throw Error(ErrorKind::InvalidRequest, "spacing",
+                "resample_spacing: spacing " + std::to_string(spacing) + " gives more than " +
+                    std::to_string(kMaxPolylinePoints) + " points over length " +
+                    std::to_string(total));
   }
   std::vector<double> targets;
   targets.reserve(static_cast<std::size_t>(intervals) + 2);

@@ -8,7 +8,6 @@
 #include <cstdio>
 #include <limits>
 #include <sstream>
-#include <stdexcept>
 
 #include "armop/model/dynamics.hpp"
 #include "armop/model/error.hpp"
@@ -121,23 +120,26 @@ void validate(const JointPathSamples& path, const PathLimits& limits) {
     msg << "time_optimal_profile: expected >= 2 grid points with q, dq, ddq for each, got s "
         << n << ", q " << path.q.size() << ", dq " << path.dq.size() << ", ddq "
         << path.ddq.size();
-    throw std::invalid_argument(msg.str());
+    throw Error(ErrorKind::InvalidRequest, "path", msg.str());
   }
   for (std::size_t i = 0; i < n; ++i) {
     if (!std::isfinite(path.s[i]) || (i > 0 && !(path.s[i] > path.s[i - 1])) ||
         !path.q[i].allFinite() || !path.dq[i].allFinite() || !path.ddq[i].allFinite()) {
-      throw std::invalid_argument("time_optimal_profile: grid point " + std::to_string(i) +
-                                  " is not finite or the grid is not strictly increasing");
+      throw Error(ErrorKind::InvalidRequest, "path",
+                  "time_optimal_profile: grid point " + std::to_string(i) +
+                      " is not finite or the grid is not strictly increasing");
     }
   }
   const auto ok = [](const Vec2& v) { return v.allFinite() && (v.array() > 0.0).all(); };
   if (!ok(limits.qd_max) || !ok(limits.qdd_max)) {
-    throw std::invalid_argument("time_optimal_profile: qd_max and qdd_max must be finite and > 0");
+    throw Error(ErrorKind::InvalidRequest, "limits",
+                "time_optimal_profile: qd_max and qdd_max must be finite and > 0");
   }
   if (limits.model != nullptr &&
       (!(limits.current_headroom > 0.0) || limits.current_headroom > 1.0)) {
-    throw std::invalid_argument("time_optimal_profile: current_headroom must be in (0, 1], got " +
-                                std::to_string(limits.current_headroom));
+    throw Error(ErrorKind::InvalidRequest, "current_headroom",
+                "time_optimal_profile: current_headroom must be in (0, 1], got " +
+                    std::to_string(limits.current_headroom));
   }
 }
 
@@ -180,9 +182,9 @@ std::string describe(ActiveLimit limit) {
 JointPathSamples joint_path_from_points(std::vector<double> s, std::vector<Vec2> q) {
   const std::size_t n = s.size();
   if (n < 3 || q.size() != n) {
-    throw std::invalid_argument("joint_path_from_points: expected >= 3 points with one s each, got " +
-                                std::to_string(q.size()) + " points and " + std::to_string(n) +
-                                " s");
+    throw Error(ErrorKind::InvalidRequest, "points",
+                "joint_path_from_points: expected >= 3 points with one s each, got " +
+                    std::to_string(q.size()) + " points and " + std::to_string(n) + " s");
   }
   JointPathSamples out;
   out.dq.resize(n);
@@ -192,7 +194,8 @@ JointPathSamples joint_path_from_points(std::vector<double> s, std::vector<Vec2>
   const auto parabola = [&](std::size_t m, double at, Vec2& d1, Vec2& d2) {
     const double h0 = s[m] - s[m - 1], h1 = s[m + 1] - s[m];
     if (!(h0 > 0.0) || !(h1 > 0.0)) {
-      throw std::invalid_argument("joint_path_from_points: s must be strictly increasing");
+      throw Error(ErrorKind::InvalidRequest, "s",
+                  "joint_path_from_points: s must be strictly increasing");
     }
     const Vec2 f0 = (q[m] - q[m - 1]) / h0, f1 = (q[m + 1] - q[m]) / h1;
     d2 = 2.0 * (f1 - f0) / (h0 + h1);
@@ -216,13 +219,14 @@ TimeOptimalProfile time_optimal_profile(const JointPathSamples& path, const Path
   const auto scale_of = [&](const std::vector<double>* v, std::size_t i) {
     if (v == nullptr || v->empty()) return 1.0;
     if (v->size() != n) {
-      throw std::invalid_argument("time_optimal_profile: expected one limit scale per grid point (" +
-                                  std::to_string(n) + "), got " + std::to_string(v->size()));
+      throw Error(ErrorKind::InvalidRequest, "limit_scales",
+                  "time_optimal_profile: expected one limit scale per grid point (" +
+                      std::to_string(n) + "), got " + std::to_string(v->size()));
     }
     const double f = (*v)[i];
     if (!(f > 0.0) || f > 1.0) {
-      throw std::invalid_argument("time_optimal_profile: limit scales must be in (0, 1], got " +
-                                  std::to_string(f));
+      throw Error(ErrorKind::InvalidRequest, "limit_scales",
+                  "time_optimal_profile: limit scales must be in (0, 1], got " + std::to_string(f));
     }
     return f;
   };
@@ -240,7 +244,9 @@ TimeOptimalProfile time_optimal_profile(const JointPathSamples& path, const Path
   std::vector<ActiveLimit> by(n, ActiveLimit::kNone);
   std::vector<bool> rest(n, false);
   for (std::size_t i : path.rest) {
-    if (i >= n) throw std::invalid_argument("time_optimal_profile: rest index out of range");
+    if (i >= n)
+      throw Error(ErrorKind::InvalidRequest, "rest",
+                  "time_optimal_profile: rest index out of range");
     rest[i] = true;
   }
   for (std::size_t i = n; i-- > 0;) {

@@ -5,7 +5,6 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
-#include <stdexcept>
 #include <string>
 
 #include "armop/model/dynamics.hpp"
@@ -66,8 +65,8 @@ std::vector<std::size_t> pick_knots(const JointPathSamples& path, const TimeOpti
 void validate(const ProfileSplineOptions& o) {
   if (!(o.knot_spacing > 0.0) || !(o.max_knot_distance > 0.0) || !(o.current_check_step > 0.0) ||
       o.max_retiming_rounds < 0 || !(o.retiming_margin >= 1.0)) {
-    throw std::invalid_argument(
-        "fit_profile_spline: spacings must be > 0, rounds >= 0 and the margin >= 1");
+    throw Error(ErrorKind::InvalidRequest, "",
+                "fit_profile_spline: spacings must be > 0, rounds >= 0 and the margin >= 1");
   }
 }
 

@@ -9,6 +9,7 @@
 #include <string>
 
 #include "armop/model/dynamics.hpp"
+#include "armop/model/error.hpp"
 #include "armop/planner/blended_path.hpp"
 #include "armop/planner/profile_spline.hpp"
 #include "drawn_path_internal.hpp"
@@ -487,10 +488,12 @@ PlannedTrajectory plan_joint_path(const RobotParams& model, const std::vector<Ve
   validate_timing(timing);
   validate_time_options(timing);
   if (!opt.corner_reach.empty() && opt.corner_reach.size() != waypoints.size()) {
-    throw std::invalid_argument("plan_joint_path: corner_reach needs one entry per waypoint");
+    throw Error(ErrorKind::InvalidRequest, "corner_reach",
+                "plan_joint_path: corner_reach needs one entry per waypoint");
   }
   if (!(opt.knot_spacing > 0.0)) {
-    throw std::invalid_argument("plan_joint_path: knot_spacing must be > 0");
+    throw Error(ErrorKind::InvalidRequest, "knot_spacing",
+                "plan_joint_path: knot_spacing must be > 0");
   }
   const ProgressRange whole(progress);
   whole.report(0.0, "rounding corners");
@@ -563,7 +566,7 @@ PlannedTrajectory plan_drawn_path(const RobotParams& model, const std::vector<Se
   detail::DensePath dense;
   try {
     dense.points = flatten(drawing, opt.tolerance / 20.0);
-  } catch (const std::invalid_argument&) {
+  } catch (const Error&) {
     // The drawing's segments are finite (the importer checks) and the chord error is positive,
     // so what flatten refuses is the number of points this tolerance needs on a drawing this long.
     char buf[160];

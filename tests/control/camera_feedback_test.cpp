@@ -15,6 +15,7 @@
 
 #include "armop/control/mpc.hpp"
 #include "armop/model/kinematics.hpp"
+#include "expect_error.hpp"
 #include "scenario_trajectory.hpp"
 
 namespace armop::control {
@@ -482,13 +483,13 @@ TEST(CameraFeedback, RefusesEncoderModeAndImplausibleTiming) {
   FakeCamera cam;
   CameraFeedbackConfig cfg;
   cfg.mode = FeedbackMode::Encoder;
-  EXPECT_THROW(CameraFeedback(robot, cam, cfg), std::invalid_argument);
+  EXPECT_ERROR(CameraFeedback(robot, cam, cfg), ErrorKind::InvalidRequest, "mode");
   cfg.mode = FeedbackMode::Vision;
   cfg.timing.exposure = 0.01;  // longer than the frame period
-  EXPECT_THROW(CameraFeedback(robot, cam, cfg), std::invalid_argument);
+  EXPECT_ERROR(CameraFeedback(robot, cam, cfg), ErrorKind::InvalidRequest, "exposure");
   cfg.timing = CameraTiming{};
   cfg.max_blind = 0.0;
-  EXPECT_THROW(CameraFeedback(robot, cam, cfg), std::invalid_argument);
+  EXPECT_ERROR(CameraFeedback(robot, cam, cfg), ErrorKind::InvalidRequest, "max_blind");
   EXPECT_EQ(parse_feedback_mode("fused"), FeedbackMode::Fused);
   EXPECT_FALSE(parse_feedback_mode("sonar").has_value());
 }

@@ -7,6 +7,7 @@
 #include "alloc_guard.hpp"
 #include "armop/control/linearization.hpp"
 #include "armop/control/simulated_robot.hpp"
+#include "expect_error.hpp"
 #include "scenario_trajectory.hpp"
 
 namespace armop::control {
@@ -119,11 +120,13 @@ TEST(StateEstimator, RejectsImplausibleNoiseSettingsNamingTheKey) {
   try {
     StateEstimator est(p, 0.02, cfg);
     FAIL() << "expected an exception";
-  } catch (const std::invalid_argument& e) {
+  } catch (const Error& e) {
+    EXPECT_EQ(e.kind(), ErrorKind::InvalidRequest);
+    EXPECT_EQ(e.field(), "velocity_noise");
     EXPECT_NE(std::string(e.what()).find("control.estimator.velocity_noise"), std::string::npos);
     EXPECT_NE(std::string(e.what()).find("got -1"), std::string::npos) << e.what();
   }
-  EXPECT_THROW(StateEstimator(p, 0.0, EstimatorConfig{}), std::invalid_argument);
+  EXPECT_ERROR(StateEstimator(p, 0.0, EstimatorConfig{}), ErrorKind::InvalidRequest, "dt");
 }
 
 }  // namespace

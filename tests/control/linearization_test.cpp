@@ -6,6 +6,7 @@
 #include <random>
 
 #include "armop/model/dynamics.hpp"
+#include "expect_error.hpp"
 #include "scenario_trajectory.hpp"
 
 namespace armop::control {
@@ -197,13 +198,15 @@ TEST(Linearization, DissipativeOptionOnlyRaisesTheFrictionSlopeToTheViscousFloor
 TEST(Linearization, RejectsEmptyOrNonFiniteTrajectories) {
   const RobotParams p;
   Trajectory empty;
-  EXPECT_THROW(LtvModel(p, empty), std::invalid_argument);
+  EXPECT_ERROR(LtvModel(p, empty), ErrorKind::InvalidInput, "samples");
   Trajectory bad = test::scenario2_trajectory(p, 0.02);
   bad.samples[3].u_ff[0] = std::nan("");
   try {
     LtvModel m(p, bad);
     FAIL() << "expected an exception";
-  } catch (const std::invalid_argument& e) {
+  } catch (const Error& e) {
+    EXPECT_EQ(e.kind(), ErrorKind::InvalidInput);
+    EXPECT_EQ(e.field(), "samples");
     EXPECT_NE(std::string(e.what()).find("sample 3"), std::string::npos) << e.what();
   }
 }

@@ -333,7 +333,7 @@ TEST(Mpc, StepDoesNotAllocateOverThousandsOfClosedLoopTicks) {
 std::string error_of(const MpcConfig& cfg, const Trajectory& traj) {
   try {
     MpcController mpc(RobotParams{}, traj, cfg);
-  } catch (const std::invalid_argument& e) {
+  } catch (const Error& e) {
     return e.what();
   }
   return "";

@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "alloc_guard.hpp"
+#include "expect_error.hpp"
 
 namespace armop::control {
 namespace {
@@ -785,11 +786,11 @@ TEST(QpSolverTest, RejectsBadInputsAsErrors) {
   ASSERT_EQ(solve(solver, good), QpStatus::Solved);
   EXPECT_NEAR(solver.solution()(0), 1.0, 1e-14);
 
-  EXPECT_THROW(QpSolver(0, 1), std::invalid_argument);
-  EXPECT_THROW(QpSolver(1, -1), std::invalid_argument);
+  EXPECT_ERROR(QpSolver(0, 1), ErrorKind::InvalidRequest, "max_variables");
+  EXPECT_ERROR(QpSolver(1, -1), ErrorKind::InvalidRequest, "max_constraints");
   QpSettings bad;
   bad.primal_tolerance = 0.0;
-  EXPECT_THROW(QpSolver(1, 1, bad), std::invalid_argument);
+  EXPECT_ERROR(QpSolver(1, 1, bad), ErrorKind::InvalidRequest, "");
 }
 
 TEST(QpSolverTest, StatusNamesAreDistinct) {

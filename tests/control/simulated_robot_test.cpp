@@ -5,6 +5,7 @@
 #include <cmath>
 
 #include "armop/model/dynamics.hpp"
+#include "expect_error.hpp"
 
 namespace armop::control {
 namespace {
@@ -135,10 +136,10 @@ TEST(SimulatedRobot, SafeStopBrakesTheArmWhereItIs) {
 TEST(SimulatedRobot, RejectsImplausiblePlantConfiguration) {
   PlantConfig cfg;
   cfg.max_substep = 0.01;  // the issue bounds substeps at 1 ms
-  EXPECT_THROW(SimulatedRobot(RobotParams{}, cfg), std::invalid_argument);
+  EXPECT_ERROR(SimulatedRobot(RobotParams{}, cfg), ErrorKind::InvalidRequest, "max_substep");
   cfg = PlantConfig{};
   cfg.payload = -1.0;
-  EXPECT_THROW(SimulatedRobot(RobotParams{}, cfg), std::invalid_argument);
+  EXPECT_ERROR(SimulatedRobot(RobotParams{}, cfg), ErrorKind::InvalidRequest, "payload");
 }
 
 }  // namespace

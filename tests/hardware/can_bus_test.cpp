@@ -6,6 +6,7 @@
 
 #include "armop/hardware/can.hpp"
 #include "armop/hardware/virtual_bus.hpp"
+#include "expect_error.hpp"
 
 namespace armop::hardware {
 namespace {
@@ -32,7 +33,7 @@ TEST(CanWireTime, SeededRandomFramesStayWithinTheClosedFormBounds) {
   CanFrame f;
   f.dlc = 8;
   EXPECT_NEAR(frame_wire_time(f, 250000), frame_wire_bits(f) / 250000.0, 1e-15);
-  EXPECT_THROW((void)frame_wire_time(f, 0), std::invalid_argument);
+  EXPECT_ERROR((void)frame_wire_time(f, 0), ErrorKind::InvalidRequest, "bitrate");
 }
 
 TEST(CanErrorFrames, BusOffAndErrorPassiveDecode) {

@@ -6,6 +6,8 @@
 #include <cmath>
 #include <random>
 
+#include "expect_error.hpp"
+
 namespace armop {
 namespace {
 
@@ -116,7 +118,7 @@ TEST(Kinematics, LimitViolatingPointsAreRejectedWithAMessage) {
 TEST(Kinematics, ElbowNamesRoundTrip) {
   EXPECT_EQ(elbow_from_string("up"), Elbow::Up);
   EXPECT_EQ(elbow_from_string(to_string(Elbow::Down)), Elbow::Down);
-  EXPECT_THROW(elbow_from_string("sideways"), std::invalid_argument);
+  EXPECT_ERROR(elbow_from_string("sideways"), ErrorKind::InvalidRequest, "elbow");
 }
 
 }  // namespace

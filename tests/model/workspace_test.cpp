@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "armop/model/kinematics.hpp"
+#include "expect_error.hpp"
 
 namespace armop {
 namespace {
@@ -76,7 +77,8 @@ TEST(Workspace, JointLimitBoundaryEnclosesWhatIkReachesWithinLimits) {
   down_only.q_min[1] = 10 * kDeg;
   EXPECT_TRUE(joint_limit_boundary(down_only, Elbow::Up, kDeg).empty());
   EXPECT_FALSE(joint_limit_boundary(down_only, Elbow::Down, kDeg).empty());
-  EXPECT_THROW((void)joint_limit_boundary(down_only, Elbow::Down, 0.0), std::invalid_argument);
+  EXPECT_ERROR((void)joint_limit_boundary(down_only, Elbow::Down, 0.0), ErrorKind::InvalidRequest,
+               "step");
 }
 
 // Independent check: the tool at the annulus radii, put there by forward kinematics with
@@ -99,8 +101,8 @@ TEST(Workspace, AnnuliAreWhereTheElbowAngleSaysAboutTheShoulder) {
     EXPECT_LE(a.outer, reach.outer + 1e-15);
     EXPECT_GE(a.inner, reach.inner - 1e-15);
   }
-  EXPECT_THROW((void)nonsingular_annulus(p, 1.0), std::invalid_argument);
-  EXPECT_THROW((void)nonsingular_annulus(p, -0.1), std::invalid_argument);
+  EXPECT_ERROR((void)nonsingular_annulus(p, 1.0), ErrorKind::InvalidRequest, "min_sin_beta");
+  EXPECT_ERROR((void)nonsingular_annulus(p, -0.1), ErrorKind::InvalidRequest, "min_sin_beta");
 }
 
 TEST(Workspace, BranchBetaRangeSplitsTheLimitsAtZero) {

@@ -224,6 +224,8 @@ TEST(Collision, BrokenMeshesAreRefusedNamingTheFile) {
       (void)load_mesh_file(path);
       ADD_FAILURE() << "loaded";
     } catch (const MeshError& e) {
+      EXPECT_EQ(e.kind(), ErrorKind::InvalidInput);
+      EXPECT_EQ(e.field(), "mesh");
       EXPECT_EQ(std::string(e.what()).rfind(path, 0), 0u) << e.what();
     }
   }

@@ -74,14 +74,12 @@ void expect_rest_at_ends(const JointSpline& spline, double tol) {
   }
 }
 
-// The message of what `f` throws: std::invalid_argument for bad waypoints or limits (a caller's
-// bug), armop::Error for the operator's timing options.
+// The message of the armop::Error `f` throws (bad waypoints or limits, or the operator's timing
+// options).
 template <typename F>
 std::string error_of(F&& f) {
   try {
     f();
-  } catch (const std::invalid_argument& e) {
-    return e.what();
   } catch (const Error& e) {
     return e.what();
   }

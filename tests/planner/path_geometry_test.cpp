@@ -8,6 +8,7 @@
 #include <random>
 
 #include "armop/planner/svg.hpp"
+#include "expect_error.hpp"
 
 namespace armop::planner {
 namespace {
@@ -133,18 +134,22 @@ TEST(PathGeometry, ResampleSpacing) {
 TEST(PathGeometry, BadArgumentsThrow) {
   const std::vector<Segment> segs{LineSegment{{0, 0}, {1, 0}}};
   const double nan = std::numeric_limits<double>::quiet_NaN();
-  EXPECT_THROW((void)flatten(segs, 0.0), std::invalid_argument);
-  EXPECT_THROW((void)flatten(segs, nan), std::invalid_argument);
-  EXPECT_THROW((void)flatten(std::vector<Segment>{LineSegment{{0, 0}, {nan, 0}}}, 1e-3),
-               std::invalid_argument);
-  EXPECT_THROW((void)resample_count(Polyline{}, 3), std::invalid_argument);
-  EXPECT_THROW((void)resample_count(Polyline{{0, 0}, {1, 0}}, 1), std::invalid_argument);
-  EXPECT_THROW((void)resample_spacing(Polyline{{0, 0}, {1, 0}}, 0.0), std::invalid_argument);
-  EXPECT_THROW((void)resample_spacing(Polyline{{0, 0}, {1, 0}}, -1.0), std::invalid_argument);
-  EXPECT_THROW((void)resample_spacing(Polyline{{0, 0}, {1e9, 0}}, 1e-3), std::invalid_argument);
+  EXPECT_ERROR((void)flatten(segs, 0.0), ErrorKind::InvalidRequest, "max_chord_error");
+  EXPECT_ERROR((void)flatten(segs, nan), ErrorKind::InvalidRequest, "max_chord_error");
+  EXPECT_ERROR((void)flatten(std::vector<Segment>{LineSegment{{0, 0}, {nan, 0}}}, 1e-3),
+               ErrorKind::InvalidRequest, "segments");
+  EXPECT_ERROR((void)resample_count(Polyline{}, 3), ErrorKind::InvalidRequest, "polyline");
+  EXPECT_ERROR((void)resample_count(Polyline{{0, 0}, {1, 0}}, 1), ErrorKind::InvalidRequest,
+               "count");
+  EXPECT_ERROR((void)resample_spacing(Polyline{{0, 0}, {1, 0}}, 0.0), ErrorKind::InvalidRequest,
+               "spacing");
+  EXPECT_ERROR((void)resample_spacing(Polyline{{0, 0}, {1, 0}}, -1.0), ErrorKind::InvalidRequest,
+               "spacing");
+  EXPECT_ERROR((void)resample_spacing(Polyline{{0, 0}, {1e9, 0}}, 1e-3), ErrorKind::InvalidRequest,
+               "spacing");
   // A tolerance far below the path's size is refused instead of exhausting memory.
   const std::vector<Segment> huge{CubicSegment{{0, 0}, {0, 1e6}, {1e6, 1e6}, {1e6, 0}}};
-  EXPECT_THROW((void)flatten(huge, 1e-9), std::invalid_argument);
+  EXPECT_ERROR((void)flatten(huge, 1e-9), ErrorKind::InvalidRequest, "max_chord_error");
   EXPECT_TRUE(flatten(std::vector<Segment>{}, 1e-3).empty());
 }
 

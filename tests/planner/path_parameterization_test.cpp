@@ -9,6 +9,7 @@
 
 #include "armop/model/dynamics.hpp"
 #include "armop/model/error.hpp"
+#include "expect_error.hpp"
 #include "path_limits_reference.hpp"
 
 namespace armop::planner {
@@ -196,10 +197,10 @@ TEST(PathParameterization, BadInputIsRefused) {
   PathLimits l;
   JointPathSamples p = joint_line(Vec2(0, 0), Vec2(1, 0), 10);
   p.s[3] = p.s[2];
-  EXPECT_THROW((void)time_optimal_profile(p, l), std::invalid_argument);
+  EXPECT_ERROR((void)time_optimal_profile(p, l), ErrorKind::InvalidRequest, "path");
   p = joint_line(Vec2(0, 0), Vec2(1, 0), 10);
   l.qdd_max(1) = 0.0;
-  EXPECT_THROW((void)time_optimal_profile(p, l), std::invalid_argument);
+  EXPECT_ERROR((void)time_optimal_profile(p, l), ErrorKind::InvalidRequest, "limits");
   // The arm cannot hold itself horizontal on 1 % of its current: refused with the reason.
   const RobotParams model;
   PathLimits weak;

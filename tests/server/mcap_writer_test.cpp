@@ -17,6 +17,8 @@
 #include <string_view>
 #include <vector>
 
+#include "expect_error.hpp"
+
 namespace armop {
 namespace {
 
@@ -478,16 +480,16 @@ TEST(McapWriter, StatisticsSummaryOffsetsAndMetadataIndexes) {
 TEST(McapWriter, RefusesUnknownChannelsDuplicateTopicsAndUseAfterFinish) {
   McapWriter w;
   const auto a = w.add_json_channel("/a", "A", "{}");
-  EXPECT_THROW(w.write(0, 1, "{}"), std::invalid_argument);
-  EXPECT_THROW(w.write(a + 1, 1, "{}"), std::invalid_argument);
-  EXPECT_THROW(w.add_json_channel("/a", "B", "{}"), std::invalid_argument);
+  EXPECT_ERROR(w.write(0, 1, "{}"), ErrorKind::Internal, "channel");
+  EXPECT_ERROR(w.write(a + 1, 1, "{}"), ErrorKind::Internal, "channel");
+  EXPECT_ERROR(w.add_json_channel("/a", "B", "{}"), ErrorKind::Internal, "topic");
   w.write(a, 1, "{}");
   const std::string file = w.finish();
   EXPECT_EQ(parse(file).messages.size(), 1u);
-  EXPECT_THROW(w.finish(), std::logic_error);
-  EXPECT_THROW(w.write(a, 2, "{}"), std::logic_error);
-  EXPECT_THROW(w.add_json_channel("/c", "C", "{}"), std::logic_error);
-  EXPECT_THROW(w.add_metadata("m", {}), std::logic_error);
+  EXPECT_ERROR(w.finish(), ErrorKind::Internal, "");
+  EXPECT_ERROR(w.write(a, 2, "{}"), ErrorKind::Internal, "");
+  EXPECT_ERROR(w.add_json_channel("/c", "C", "{}"), ErrorKind::Internal, "");
+  EXPECT_ERROR(w.add_metadata("m", {}), ErrorKind::Internal, "");
 }
 
 TEST(McapWriter, EmptyFileIsValid) {

@@ -8,6 +8,7 @@
 
 #include "armop/model/config_reader.hpp"
 #include "cli_runner.hpp"
+#include "expect_error.hpp"
 
 namespace armop {
 namespace {
@@ -30,6 +31,17 @@ TEST(Scene, ServerIdleIsHoldByDefaultAndOnlyHoldOrBrake) {
   EXPECT_EQ(parse_scene(base + "server: {idle: brake}\n", "s.yaml").server.idle, "brake");
   EXPECT_THROW((void)parse_scene(base + "server: {idle: float}\n", "s.yaml"), ConfigError);
   EXPECT_THROW((void)parse_scene(base + "server: {idel: hold}\n", "s.yaml"), ConfigError);
+}
+
+TEST(Scene, AnImplausibleValueInTheFileIsTheDocumentsFault) {
+  // PlantConfig::validate() says InvalidRequest on "payload"; read from a scene, the file is wrong.
+  const auto e = test::thrown_error(
+      [] { (void)parse_scene("name: s\nrobot: {}\nplant: {payload: -2}\n", "s.yaml"); });
+  ASSERT_TRUE(e);
+  EXPECT_EQ(e->kind(), ErrorKind::InvalidInput) << e->what();
+  EXPECT_NE(std::string(e->what()).find("plant.payload: expected a mass >= 0 kg"),
+            std::string::npos)
+      << e->what();
 }
 
 TEST(Scene, ExtendsMergesTheBaseKeyByKey) {

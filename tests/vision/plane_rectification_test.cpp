@@ -9,6 +9,8 @@
 #include <cmath>
 #include <vector>
 
+#include "expect_error.hpp"
+
 namespace armop::vision {
 namespace {
 
@@ -194,23 +196,31 @@ TEST(PlaneRectification, UnreadableImagesAndBadArgumentsThrow) {
     (void)decode_image(std::string("\xff\xd8\xff\xe0\x00\x10JFIF\x00\x01\x01", 13));
     ADD_FAILURE() << "expected an ImageError";
   } catch (const ImageError& e) {
+    EXPECT_EQ(e.kind(), ErrorKind::InvalidInput);
+    EXPECT_EQ(e.field(), "image");
     EXPECT_NE(std::string(e.what()).find("truncated JPEG"), std::string::npos) << e.what();
   }
 
   const Matrix3d H = oblique_camera().world_from_pixel();
-  EXPECT_THROW((void)rectify_to_plane(img, Matrix3d::Zero(), kRect, kPpm), std::invalid_argument);
+  EXPECT_ERROR((void)rectify_to_plane(img, Matrix3d::Zero(), kRect, kPpm),
+               ErrorKind::InvalidRequest, "homography");
   Matrix3d rank2 = H;
   rank2.row(2) = rank2.row(0) + rank2.row(1);
-  EXPECT_THROW((void)rectify_to_plane(img, rank2, kRect, kPpm), std::invalid_argument);
+  EXPECT_ERROR((void)rectify_to_plane(img, rank2, kRect, kPpm), ErrorKind::InvalidRequest,
+               "homography");
   Matrix3d nan = H;
   nan(1, 1) = std::nan("");
-  EXPECT_THROW((void)rectify_to_plane(img, nan, kRect, kPpm), std::invalid_argument);
-  EXPECT_THROW((void)rectify_to_plane(img, H, Eigen::AlignedBox2d(), kPpm), std::invalid_argument);
-  EXPECT_THROW((void)rectify_to_plane(img, H, kRect, 0.0), std::invalid_argument);
-  EXPECT_THROW((void)rectify_to_plane(img, H, kRect, 1e9), std::invalid_argument);  // too large
+  EXPECT_ERROR((void)rectify_to_plane(img, nan, kRect, kPpm), ErrorKind::InvalidRequest,
+               "homography");
+  EXPECT_ERROR((void)rectify_to_plane(img, H, Eigen::AlignedBox2d(), kPpm),
+               ErrorKind::InvalidRequest, "rectangle");
+  EXPECT_ERROR((void)rectify_to_plane(img, H, kRect, 0.0), ErrorKind::InvalidRequest,
+               "pixels_per_metre");
+  EXPECT_ERROR((void)rectify_to_plane(img, H, kRect, 1e9), ErrorKind::TooLarge, "pixels_per_metre");
   RgbaImage short_buffer{4, 4, std::vector<std::uint8_t>(63)};
-  EXPECT_THROW((void)rectify_to_plane(short_buffer, H, kRect, kPpm), std::invalid_argument);
-  EXPECT_THROW((void)encode_png(short_buffer), std::invalid_argument);
+  EXPECT_ERROR((void)rectify_to_plane(short_buffer, H, kRect, kPpm), ErrorKind::InvalidInput,
+               "image");
+  EXPECT_ERROR((void)encode_png(short_buffer), ErrorKind::InvalidInput, "image");
 }
 
 }  // namespace

@@ -9,6 +9,8 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "armop/model/error.hpp"
+
 namespace armop::vision {
 namespace {
 
@@ -87,9 +89,10 @@ void check_container(std::string_view encoded) {
 void check_size(const RgbaImage& image, const char* what) {
   if (image.width <= 0 || image.height <= 0 ||
       image.rgba.size() != 4 * static_cast<std::size_t>(image.width) * image.height) {
-    throw std::invalid_argument(std::string(what) + ": expected 4 * " +
-                                std::to_string(image.width) + " * " + std::to_string(image.height) +
-                                " bytes of RGBA, got " + std::to_string(image.rgba.size()));
+    throw Error(ErrorKind::InvalidInput, "image",
+                std::string(what) + ": expected 4 * " + std::to_string(image.width) + " * " +
+                    std::to_string(image.height) + " bytes of RGBA, got " +
+                    std::to_string(image.rgba.size()));
   }
 }
 
@@ -173,28 +176,32 @@ RgbaImage rectify_to_plane(const RgbaImage& camera, const Eigen::Matrix3d& world
                            const Eigen::AlignedBox2d& world_rect, double pixels_per_metre) {
   check_size(camera, "rectify_to_plane");
   if (!world_from_pixel.allFinite()) {
-    throw std::invalid_argument("plane homography: expected finite numbers");
+    throw Error(ErrorKind::InvalidRequest, "homography",
+                "plane homography: expected finite numbers");
   }
   const double norm = world_from_pixel.norm();
   if (!(std::abs(world_from_pixel.determinant()) > 1e-12 * norm * norm * norm)) {
-    throw std::invalid_argument("plane homography: the matrix is singular");
+    throw Error(ErrorKind::InvalidRequest, "homography",
+                "plane homography: the matrix is singular");
   }
   if (!(std::isfinite(pixels_per_metre) && pixels_per_metre > 0.0)) {
-    throw std::invalid_argument("rectification resolution must be > 0 px/m, got " +
-                                std::to_string(pixels_per_metre));
+    throw Error(
+        ErrorKind::InvalidRequest, "pixels_per_metre",
+        "rectification resolution must be > 0 px/m, got " + std::to_string(pixels_per_metre));
   }
   const Eigen::Vector2d size = world_rect.sizes();
   if (world_rect.isEmpty() || !world_rect.min().allFinite() || !world_rect.max().allFinite() ||
       !(size.minCoeff() > 0.0)) {
-    throw std::invalid_argument("rectification rectangle must be finite and non-empty");
+    throw Error(ErrorKind::InvalidRequest, "rectangle",
+                "rectification rectangle must be finite and non-empty");
   }
   // Tolerates rectangles that are whole pixels up to rounding in the caller's arithmetic.
   const double cols = std::ceil(size.x() * pixels_per_metre - 1e-6);
   const double rows = std::ceil(size.y() * pixels_per_metre - 1e-6);
   if (cols * rows > static_cast<double>(kMaxImagePixels)) {
-    throw std::invalid_argument("rectified image of " + std::to_string(cols) + " x " +
-                                std::to_string(rows) + " pixels exceeds the limit of " +
-                                std::to_string(kMaxImagePixels));
+    throw Error(ErrorKind::TooLarge, "pixels_per_metre",
+                "rectified image of " + std::to_string(cols) + " x " + std::to_string(rows) +
+                    " pixels exceeds the limit of " + std::to_string(kMaxImagePixels));
   }
 
   // The homography is defined up to scale, also up to sign; fix the sign so that the pixels the

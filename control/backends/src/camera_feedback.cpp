@@ -8,15 +8,16 @@
 #include <cstdio>
 #include <cstring>
 #include <sstream>
-#include <stdexcept>
+
+#include "armop/model/error.hpp"
 
 namespace armop::control {
 namespace {
 
-[[noreturn]] void bad(const char* what, double v, const char* expect) {
+[[noreturn]] void bad(const char* field, const char* what, double v, const char* expect) {
   std::ostringstream os;
   os << what << ": expected " << expect << ", got " << v;
-  throw std::invalid_argument(os.str());
+  throw Error(ErrorKind::InvalidRequest, field, os.str());
 }
 
 }  // namespace
@@ -54,32 +55,37 @@ const char* to_string(LostFramePolicy p) {
 
 void CameraTiming::validate() const {
   if (!(frame_period > 0.0) || !std::isfinite(frame_period))
-    bad("camera frame period [s]", frame_period, "a finite value > 0");
+    bad("frame_period", "camera frame period [s]", frame_period, "a finite value > 0");
   if (!(exposure >= 0.0) || !(exposure < frame_period))
-    bad("camera exposure [s]", exposure, "0 <= exposure < the frame period");
+    bad("exposure", "camera exposure [s]", exposure, "0 <= exposure < the frame period");
   if (!(latency >= 0.0) || !std::isfinite(latency))
-    bad("camera latency [s]", latency, "a finite value >= 0");
+    bad("latency", "camera latency [s]", latency, "a finite value >= 0");
 }
 
 void FusionConfig::validate() const {
-  if (!(camera_noise > 0.0)) bad("fusion camera_noise [rad]", camera_noise, "> 0");
-  if (!(offset_drift >= 0.0)) bad("fusion offset_drift [rad/sqrt(s)]", offset_drift, ">= 0");
-  if (!(initial_offset > 0.0)) bad("fusion initial_offset [rad]", initial_offset, "> 0");
-  if (!(gate > 0.0)) bad("fusion gate", gate, "> 0");
+  if (!(camera_noise > 0.0)) bad("camera_noise", "fusion camera_noise [rad]", camera_noise, "> 0");
+  if (!(offset_drift >= 0.0))
+    bad("offset_drift", "fusion offset_drift [rad/sqrt(s)]", offset_drift, ">= 0");
+  if (!(initial_offset > 0.0))
+    bad("initial_offset", "fusion initial_offset [rad]", initial_offset, "> 0");
+  if (!(gate > 0.0)) bad("gate", "fusion gate", gate, "> 0");
   if (!(max_correction_rate > 0.0))
-    bad("fusion max_correction_rate [rad/s]", max_correction_rate, "> 0");
+    bad("max_correction_rate", "fusion max_correction_rate [rad/s]", max_correction_rate, "> 0");
 }
 
 void CameraFeedbackConfig::validate() const {
   timing.validate();
   fusion.validate();
-  if (!(max_period > 0.0)) bad("camera feedback max_period [s]", max_period, "> 0");
-  if (!(max_blind > 0.0) || std::isnan(max_blind)) bad("camera max_blind [s]", max_blind, "> 0");
+  if (!(max_period > 0.0)) bad("max_period", "camera feedback max_period [s]", max_period, "> 0");
+  if (!(max_blind > 0.0) || std::isnan(max_blind))
+    bad("max_blind", "camera max_blind [s]", max_blind, "> 0");
   if (camera_thread && !(loop_period > 0.0 && loop_period <= max_period)) {
-    bad("camera feedback loop_period [s]", loop_period, "0 < loop_period <= max_period");
+    bad("loop_period", "camera feedback loop_period [s]", loop_period,
+        "0 < loop_period <= max_period");
   }
   if (mode == FeedbackMode::Encoder) {
-    throw std::invalid_argument("camera feedback: mode encoder needs no camera (use the plant)");
+    throw Error(ErrorKind::InvalidRequest, "mode",
+                "camera feedback: mode encoder needs no camera (use the plant)");
   }
 }
 

@@ -1,6 +1,6 @@
 #include "armop/control/closed_loop.hpp"
 
-#include <stdexcept>
+#include "armop/model/error.hpp"
 
 namespace armop::control {
 namespace {
@@ -44,8 +44,10 @@ RunSummary finish_summary(const RunMetrics& metrics, LoopStatus status, const ch
 
 ClosedLoop::ClosedLoop(const RobotParams& model, Trajectory traj)
     : model_(model), log_(traj.samples.size()), metrics_(traj.samples.size()) {
-  if (traj.samples.size() < 2) throw std::invalid_argument("closed loop: trajectory too short");
-  if (!(traj.dt > 0.0)) throw std::invalid_argument("closed loop: trajectory period must be > 0");
+  if (traj.samples.size() < 2)
+    throw Error(ErrorKind::InvalidInput, "samples", "closed loop: trajectory too short");
+  if (!(traj.dt > 0.0))
+    throw Error(ErrorKind::InvalidInput, "dt", "closed loop: trajectory period must be > 0");
   RunSegment seg;
   seg.trajectory = std::move(traj);
   program_.segments.push_back(std::move(seg));

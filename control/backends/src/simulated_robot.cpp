@@ -2,10 +2,10 @@
 
 #include <cmath>
 #include <sstream>
-#include <stdexcept>
 
 #include "armop/model/config_reader.hpp"
 #include "armop/model/dynamics.hpp"
+#include "armop/model/error.hpp"
 
 namespace armop::control {
 
@@ -34,7 +34,7 @@ void PlantConfig::validate() const {
   auto bad = [](const char* name, double v, const char* expect) {
     std::ostringstream os;
     os << "plant." << name << ": expected " << expect << ", got " << v;
-    throw std::invalid_argument(os.str());
+    throw Error(ErrorKind::InvalidRequest, name, os.str());
   };
   if (!(payload >= 0.0) || !std::isfinite(payload)) bad("payload", payload, "a mass >= 0 kg");
   if (!(friction_scale >= 0.0) || !std::isfinite(friction_scale))

@@ -8,7 +8,8 @@
 #include <algorithm>
 #include <cerrno>
 #include <cmath>
-#include <stdexcept>
+
+#include "armop/model/error.hpp"
 
 namespace armop::hardware {
 
@@ -85,7 +86,9 @@ int frame_wire_bits(const CanFrame& f) {
 }
 
 double frame_wire_time(const CanFrame& f, int bitrate) {
-  if (bitrate <= 0) throw std::invalid_argument("CAN wire time: expected a bitrate > 0 bit/s");
+  if (bitrate <= 0)
+    throw Error(ErrorKind::InvalidRequest, "bitrate",
+                "CAN wire time: expected a bitrate > 0 bit/s");
   return static_cast<double>(frame_wire_bits(f)) / static_cast<double>(bitrate);
 }
 

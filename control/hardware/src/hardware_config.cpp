@@ -2,35 +2,48 @@
 
 #include <cmath>
 #include <numbers>
-#include <stdexcept>
 #include <string>
 
 #include "armop/model/config_reader.hpp"
+#include "armop/model/error.hpp"
 
 namespace armop::hardware {
 
 void HardwareConfig::validate() const {
   for (int i = 0; i < 2; ++i) {
     if (modules[i] < 1 || modules[i] > 31)
-      throw std::invalid_argument("modules: expected ids 1..31, got " + std::to_string(modules[i]));
+      throw Error(ErrorKind::InvalidRequest, "modules",
+                  "modules: expected ids 1..31, got " + std::to_string(modules[i]));
     if (directions[i] != 1.0 && directions[i] != -1.0)
-      throw std::invalid_argument("directions: expected +1 or -1 per joint");
-    if (!std::isfinite(offsets[i])) throw std::invalid_argument("offsets_deg: expected finite values");
+      throw Error(ErrorKind::InvalidRequest, "directions",
+                  "directions: expected +1 or -1 per joint");
+    if (!std::isfinite(offsets[i]))
+      throw Error(ErrorKind::InvalidRequest, "offsets_deg", "offsets_deg: expected finite values");
     if (!(max_current[i] > 0.0) || max_current[i] > 100.0)
-      throw std::invalid_argument("max_current: expected 0 < value <= 100 A");
+      throw Error(ErrorKind::InvalidRequest, "max_current",
+                  "max_current: expected 0 < value <= 100 A");
   }
-  if (modules[0] == modules[1]) throw std::invalid_argument("modules: the two joints need distinct ids");
+  if (modules[0] == modules[1])
+    throw Error(ErrorKind::InvalidRequest, "modules", "modules: the two joints need distinct ids");
   if (bitrate != 125000 && bitrate != 250000 && bitrate != 500000 && bitrate != 1000000)
-    throw std::invalid_argument("bitrate: expected 125000, 250000, 500000 or 1000000, got " +
-                                std::to_string(bitrate));
+    throw Error(
+        ErrorKind::InvalidRequest, "bitrate",
+        "bitrate: expected 125000, 250000, 500000 or 1000000, got " + std::to_string(bitrate));
   if (!(answer_timeout > 0.0) || answer_timeout > 1.0)
-    throw std::invalid_argument("answer_timeout: expected 0 < value <= 1 s");
+    throw Error(ErrorKind::InvalidRequest, "answer_timeout",
+                "answer_timeout: expected 0 < value <= 1 s");
   if (!(setup_timeout > 0.0) || setup_timeout > 5.0)
-    throw std::invalid_argument("setup_timeout: expected 0 < value <= 5 s");
-  if (!(watchdog_refresh > 0.0)) throw std::invalid_argument("watchdog_refresh: expected > 0 s");
-  if (!(home_timeout > 0.0)) throw std::invalid_argument("home_timeout: expected > 0 s");
-  if (!(gear_ratio_tolerance >= 0.0)) throw std::invalid_argument("gear_ratio_tolerance: expected >= 0");
-  if (!(loop_watchdog > 0.0)) throw std::invalid_argument("loop_watchdog: expected > 0 s");
+    throw Error(ErrorKind::InvalidRequest, "setup_timeout",
+                "setup_timeout: expected 0 < value <= 5 s");
+  if (!(watchdog_refresh > 0.0))
+    throw Error(ErrorKind::InvalidRequest, "watchdog_refresh", "watchdog_refresh: expected > 0 s");
+  if (!(home_timeout > 0.0))
+    throw Error(ErrorKind::InvalidRequest, "home_timeout", "home_timeout: expected > 0 s");
+  if (!(gear_ratio_tolerance >= 0.0))
+    throw Error(ErrorKind::InvalidRequest, "gear_ratio_tolerance",
+                "gear_ratio_tolerance: expected >= 0");
+  if (!(loop_watchdog > 0.0))
+    throw Error(ErrorKind::InvalidRequest, "loop_watchdog", "loop_watchdog: expected > 0 s");
 }
 
 HardwareConfig load_hardware_config(const ConfigNode& n) {

@@ -4,7 +4,8 @@
 
 #include <algorithm>
 #include <cmath>
-#include <stdexcept>
+
+#include "armop/model/error.hpp"
 
 namespace armop::hardware {
 
@@ -92,21 +93,25 @@ class VirtualBus::Port final : public CanTransport {
 };
 
 VirtualBus::VirtualBus(BusTime& time, int bitrate) : time_(time), bitrate_(bitrate) {
-  if (bitrate <= 0) throw std::invalid_argument("virtual CAN bus: expected a bitrate > 0 bit/s");
+  if (bitrate <= 0)
+    throw Error(ErrorKind::InvalidRequest, "bitrate",
+                "virtual CAN bus: expected a bitrate > 0 bit/s");
 }
 
 VirtualBus::~VirtualBus() = default;
 
 CanTransport& VirtualBus::open_port(const std::string& name) {
   std::lock_guard<std::mutex> lock(mutex_);
-  if (port_count_ == kMaxPorts) throw std::length_error("virtual CAN bus: too many ports");
+  if (port_count_ == kMaxPorts)
+    throw Error(ErrorKind::Internal, "", "virtual CAN bus: too many ports");
   ports_[static_cast<std::size_t>(port_count_)] = std::make_unique<Port>(*this, port_count_, name);
   return *ports_[static_cast<std::size_t>(port_count_++)];
 }
 
 void VirtualBus::attach(BusNode& node) {
   std::lock_guard<std::mutex> lock(mutex_);
-  if (node_count_ == kMaxNodes) throw std::length_error("virtual CAN bus: too many nodes");
+  if (node_count_ == kMaxNodes)
+    throw Error(ErrorKind::Internal, "", "virtual CAN bus: too many nodes");
   nodes_[static_cast<std::size_t>(node_count_++)] = &node;
 }
 

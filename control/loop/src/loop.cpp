@@ -5,10 +5,10 @@
 #include <algorithm>
 #include <cerrno>
 #include <cmath>
-#include <stdexcept>
 
 #include "armop/control/qp_solver.hpp"
 #include "armop/model/dynamics.hpp"
+#include "armop/model/error.hpp"
 #include "armop/model/kinematics.hpp"
 
 namespace armop::control {
@@ -51,11 +51,13 @@ std::size_t RunProgram::total_samples() const {
 }
 
 LoopClock::LoopClock(double period) : period_(period) {
-  if (!(period > 0.0)) throw std::invalid_argument("loop clock: expected a period > 0 s");
+  if (!(period > 0.0))
+    throw Error(ErrorKind::InvalidRequest, "period", "loop clock: expected a period > 0 s");
 }
 
 void LoopClock::set_period(double period) {
-  if (!(period > 0.0)) throw std::invalid_argument("loop clock: expected a period > 0 s");
+  if (!(period > 0.0))
+    throw Error(ErrorKind::InvalidRequest, "period", "loop clock: expected a period > 0 s");
   period_ = period;
 }
 

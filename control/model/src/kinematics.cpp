@@ -3,7 +3,8 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
-#include <stdexcept>
+
+#include "armop/model/error.hpp"
 
 namespace armop {
 namespace {
@@ -112,7 +113,7 @@ const char* to_string(Elbow e) { return e == Elbow::Up ? "up" : "down"; }
 Elbow elbow_from_string(const std::string& s) {
   if (s == "up") return Elbow::Up;
   if (s == "down") return Elbow::Down;
-  throw std::invalid_argument("elbow must be 'up' or 'down', got '" + s + "'");
+  throw Error(ErrorKind::InvalidRequest, "elbow", "elbow must be 'up' or 'down', got '" + s + "'");
 }
 
 }  // namespace armop

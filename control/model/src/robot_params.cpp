@@ -2,9 +2,9 @@
 
 #include <cmath>
 #include <sstream>
-#include <stdexcept>
 
 #include "armop/model/config_reader.hpp"
+#include "armop/model/error.hpp"
 #include "armop/model/kinematics.hpp"
 
 namespace armop {
@@ -14,7 +14,7 @@ void require_positive(const char* name, double v) {
   if (!(v > 0.0) || !std::isfinite(v)) {
     std::ostringstream os;
     os << "robot parameter " << name << ": expected a finite value > 0, got " << v;
-    throw std::invalid_argument(os.str());
+    throw Error(ErrorKind::InvalidRequest, name, os.str());
   }
 }
 
@@ -22,7 +22,7 @@ void require_non_negative(const char* name, double v) {
   if (!(v >= 0.0) || !std::isfinite(v)) {
     std::ostringstream os;
     os << "robot parameter " << name << ": expected a finite value >= 0, got " << v;
-    throw std::invalid_argument(os.str());
+    throw Error(ErrorKind::InvalidRequest, name, os.str());
   }
 }
 
@@ -61,7 +61,7 @@ void RobotParams::validate() const {
       std::ostringstream os;
       os << "robot parameter position_limits: joint " << i + 1 << " needs min < max, got ["
          << q_min[i] << ", " << q_max[i] << "] rad";
-      throw std::invalid_argument(os.str());
+      throw Error(ErrorKind::InvalidRequest, "position_limits", os.str());
     }
     const FrictionParams& f = friction[static_cast<std::size_t>(i)];
     require_non_negative("friction.a1", f.a1);

@@ -3,9 +3,9 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
-#include <stdexcept>
 #include <string>
 
+#include "armop/model/error.hpp"
 #include "armop/model/kinematics.hpp"
 
 namespace armop {
@@ -18,8 +18,8 @@ ReachAnnulus reach_annulus(const RobotParams& p) {
 
 ReachAnnulus nonsingular_annulus(const RobotParams& p, double min_sin_beta) {
   if (!(min_sin_beta >= 0.0 && min_sin_beta < 1.0)) {
-    throw std::invalid_argument("min_sin_beta must be in [0, 1), got " +
-                                std::to_string(min_sin_beta));
+    throw Error(ErrorKind::InvalidRequest, "min_sin_beta",
+                "min_sin_beta must be in [0, 1), got " + std::to_string(min_sin_beta));
   }
   // Shoulder-to-tool distance at elbow angle b (law of cosines on the two links).
   const auto radius = [&p](double b) {
@@ -36,7 +36,8 @@ JointRange branch_beta_range(const RobotParams& p, Elbow elbow) {
 
 std::vector<Vec2> joint_limit_boundary(const RobotParams& p, Elbow elbow, double step) {
   if (!(std::isfinite(step) && step > 0.0)) {
-    throw std::invalid_argument("boundary step must be > 0 rad, got " + std::to_string(step));
+    throw Error(ErrorKind::InvalidRequest, "step",
+                "boundary step must be > 0 rad, got " + std::to_string(step));
   }
   const JointRange beta = branch_beta_range(p, elbow);
   if (beta.empty()) return {};

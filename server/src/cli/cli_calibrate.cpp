@@ -29,7 +29,8 @@ std::pair<int, int> parse_board(const std::string& text) {
   char x = 0, extra = 0;
   if (std::sscanf(text.c_str(), "%d%c%d%c", &cols, &x, &rows, &extra) != 3 || (x != 'x' && x != 'X') ||
       cols < 2 || rows < 2) {
-    throw UsageError("--board: expected COLSxROWS inner corners (e.g. 9x6), got '" + text + "'");
+    throw UsageError("--board: expected COLSxROWS inner corners (e.g. 9x6), got '" + text + "'",
+                     "--board");
   }
   return {cols, rows};
 }
@@ -70,7 +71,7 @@ int run_calibrate(const CalibrateArgs& a) {
     } else {
       std::printf("no --plane-image: intrinsics only (a scene needs the plane's pose)\n");
     }
-    write_file_atomically(a.out, vision::camera_file_yaml(r.model, r.report));
+    write_file_atomically(a.out, vision::camera_file_yaml(r.model, r.report), "out");
     std::printf("Wrote %s\n", a.out.c_str());
     return 0;
   });

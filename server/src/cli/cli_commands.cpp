@@ -21,13 +21,12 @@ void register_commands(CLI::App& app, CommandList& commands) {
   register_calibrate(app, commands);
 }
 
+int exit_code_of(ErrorKind kind) { return kind == ErrorKind::InvalidRequest ? 2 : 1; }
+
 int run_reporting_failures(const char* command, const FlagNames& flags,
                            const std::function<int()>& work) {
   try {
     return work();
-  } catch (const UsageError& e) {
-    std::fprintf(stderr, "armop %s: %s\n", command, e.what());
-    return 2;
   } catch (const Error& e) {
     const auto flag = flags.find(e.field());
     if (flag != flags.end()) {
@@ -35,7 +34,7 @@ int run_reporting_failures(const char* command, const FlagNames& flags,
     } else {
       std::fprintf(stderr, "armop %s: %s\n", command, e.what());
     }
-    return e.kind() == ErrorKind::InvalidRequest ? 2 : 1;
+    return exit_code_of(e.kind());
   } catch (const std::exception& e) {
     std::fprintf(stderr, "armop %s: %s\n", command, e.what());
     return 1;
@@ -51,7 +50,7 @@ std::pair<double, double> parse_pair(const std::string& text, const std::string&
   double a = 0, b = 0;
   if (comma == std::string::npos || !number(std::string_view(text).substr(0, comma), a) ||
       !number(std::string_view(text).substr(comma + 1), b)) {
-    throw UsageError(option + ": expected two numbers as X,Y, got '" + text + "'");
+    throw UsageError(option + ": expected two numbers as X,Y, got '" + text + "'", option);
   }
   return {a, b};
 }

@@ -4,17 +4,24 @@
 #include <CLI/CLI.hpp>
 #include <functional>
 #include <map>
-#include <stdexcept>
 #include <string>
 #include <vector>
 
+#include "armop/model/error.hpp"
+
 namespace armop::cli {
 
-/// Bad usage detected after parsing (e.g. a malformed "X,Y" value): exit code 2.
-class UsageError : public std::runtime_error {
+/// Bad usage detected after parsing (e.g. a malformed "X,Y" value): InvalidRequest, so exit
+/// code 2. The field is the flag itself (the message already names it), which no FlagNames maps
+/// again.
+class UsageError : public Error {
  public:
-  using std::runtime_error::runtime_error;
+  explicit UsageError(const std::string& message, std::string flag = {})
+      : Error(ErrorKind::InvalidRequest, std::move(flag), message) {}
 };
+
+/// The exit-code contract: 2 for bad usage (InvalidRequest), 1 for any other failure.
+int exit_code_of(ErrorKind kind);
 
 class CommandList {
  public:
@@ -54,9 +61,9 @@ using FlagNames = std::map<std::string, std::string, std::less<>>;
 
 /// Runs a command's work and maps what it throws to the exit-code contract, reporting it as one
 /// line "armop <command>: [<flag>: ]<what>" on stderr, the flag being flags[error.field()]:
-///   armop::Error of kind InvalidRequest, UsageError          -> exit 2 (bad usage)
+///   armop::Error of kind InvalidRequest (UsageError is one)  -> exit 2 (bad usage)
 ///   armop::Error of any other kind, any other std::exception -> exit 1 (the work failed)
-/// A std::invalid_argument is no exception to that: one escaping a library is a bug, not bad usage.
+/// A standard exception escaping a library is a bug, not bad usage.
 int run_reporting_failures(const char* command, const FlagNames& flags,
                            const std::function<int()>& work);
 

@@ -41,7 +41,8 @@ std::vector<int> parse_ids(const std::string& text) {
     int v = 0;
     const auto r = std::from_chars(text.data() + i, text.data() + j, v);
     if (r.ec != std::errc() || r.ptr != text.data() + j || v < 1 || v > 31) {
-      throw UsageError("--modules: expected ids 1..31 separated by commas, got '" + text + "'");
+      throw UsageError("--modules: expected ids 1..31 separated by commas, got '" + text + "'",
+                       "--modules");
     }
     ids.push_back(v);
     i = j + 1;
@@ -51,15 +52,13 @@ std::vector<int> parse_ids(const std::string& text) {
 
 int run_emulate(const EmulateArgs& a) {
   return run_reporting_failures("emulate", kEmulateFlags, [&] {
-    if (a.port < 0 || a.port > 65535) throw UsageError("--port: must be 0..65535");
+    if (a.port < 0 || a.port > 65535) throw UsageError("--port: must be 0..65535", "--port");
     Scene scene = load_scene(a.scene);
     hardware::HardwareConfig hw = scene.hardware;
     if (a.bitrate != 0) hw.bitrate = a.bitrate;
-    try {
-      hw.validate();
-    } catch (const std::invalid_argument& e) {
-      throw UsageError(std::string("--bitrate: ") + e.what());
-    }
+    // The scene's values were checked when it was loaded: what fails here is the --bitrate
+    // override, which the flag names give the error.
+    hw.validate();
     hardware::EmulatorOptions opt;
     opt.module_ids = a.modules.empty() ? std::vector<int>{hw.modules[0], hw.modules[1]} : parse_ids(a.modules);
     for (const std::string& f : a.faults) opt.faults.push_back(hardware::FaultSpec::parse(f));

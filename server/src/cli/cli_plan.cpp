@@ -53,19 +53,21 @@ double positive_of(const std::string& text, const char* option) {
     if (used == text.size() && v > 0.0 && std::isfinite(v)) return v;
   } catch (const std::exception&) {
   }
-  throw UsageError(std::string(option) + ": expected a number > 0, got '" + text + "'");
+  throw UsageError(std::string(option) + ": expected a number > 0, got '" + text + "'", option);
 }
 
 int run_plan(const PlanArgs& a) {
   PlanRequest req;
-  if (a.out.empty()) throw UsageError("--out is required");
+  if (a.out.empty()) throw UsageError("--out is required", "--out");
   if (!a.elbow.empty()) {
-    if (a.elbow != "up" && a.elbow != "down") throw UsageError("--elbow must be up or down");
+    if (a.elbow != "up" && a.elbow != "down")
+      throw UsageError("--elbow must be up or down", "--elbow");
     req.elbow = elbow_from_string(a.elbow);
   }
   if (!a.points.empty()) {
     const double p = positive_of(a.points, "--points");
-    if (p != std::floor(p) || p < 2) throw UsageError("--points: expected an integer >= 2");
+    if (p != std::floor(p) || p < 2)
+      throw UsageError("--points: expected an integer >= 2", "--points");
     req.points = static_cast<std::size_t>(p);
   }
   if (!a.svg_origin.empty()) req.svg_origin = pair_of(a.svg_origin, "--svg-origin");
@@ -82,7 +84,8 @@ int run_plan(const PlanArgs& a) {
   if (!a.planning_time.empty()) req.planning_time = positive_of(a.planning_time, "--time");
   if (!a.seed.empty()) {
     const double v = positive_of(a.seed, "--seed");
-    if (v != std::floor(v) || v > 4294967295.0) throw UsageError("--seed: expected an integer >= 1");
+    if (v != std::floor(v) || v > 4294967295.0)
+      throw UsageError("--seed: expected an integer >= 1", "--seed");
     req.seed = static_cast<std::uint32_t>(v);
   }
   if (!a.svg.empty()) req.svg.emplace();  // contents are read once the usage is known to be good
@@ -90,17 +93,18 @@ int run_plan(const PlanArgs& a) {
     validate_plan_request(req);  // bad usage is reported before any file is read
     const Scene scene = load_scene(a.scene);
     if (!a.svg.empty()) {
-      req.svg = read_file(a.svg);
+      req.svg = read_file(a.svg, "svg");
       req.svg_name = a.svg;
     }
     if (req.auto_plan) {
       const planner::AutoPlannedTrajectory planned = plan_auto(scene, req);
-      write_file_atomically(a.out, to_trajectory_csv(planned.planned.trajectory, scene.robot));
+      write_file_atomically(a.out, to_trajectory_csv(planned.planned.trajectory, scene.robot),
+                            "out");
       std::printf("%s\nWrote %s.\n", auto_plan_summary(scene, planned).c_str(), a.out.c_str());
       return 0;
     }
     const planner::PlannedTrajectory planned = plan(scene, req);
-    write_file_atomically(a.out, to_trajectory_csv(planned.trajectory, scene.robot));
+    write_file_atomically(a.out, to_trajectory_csv(planned.trajectory, scene.robot), "out");
     std::printf("%s\nWrote %s.\n", plan_summary(planned, req.svg.has_value()).c_str(),
                 a.out.c_str());
     return 0;

@@ -77,7 +77,7 @@ int run_run(const RunArgs& a) {
       std::fflush(stdout);
     };
     const RunResult result = run_on_backend(scene, traj, req);
-    write_file_atomically(a.out, control::to_run_log_csv(result.log));
+    write_file_atomically(a.out, control::to_run_log_csv(result.log), "out");
     std::printf("%s%s\nWrote %s.\n", tty ? "\r\033[K" : "", run_summary(result).c_str(),
                 a.out.c_str());
     if (result.outcome != "completed") {

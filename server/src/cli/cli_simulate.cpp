@@ -58,7 +58,8 @@ int run_simulate(const SimulateArgs& a) {
     } else if (a.prediction == "varying" || a.prediction == "time_varying") {
       req.prediction = control::Prediction::TimeVarying;
     } else {
-      throw UsageError("--prediction must be frozen or varying, got '" + a.prediction + "'");
+      throw UsageError("--prediction must be frozen or varying, got '" + a.prediction + "'",
+                       "--prediction");
     }
   }
   if (!a.cost_indexing.empty()) req.printed_cost_indexing = a.cost_indexing == "printed";
@@ -72,9 +73,9 @@ int run_simulate(const SimulateArgs& a) {
     const Scene scene = load_scene(a.scene);
     const Trajectory traj = load_trajectory_csv(a.traj);
     const SimulationResult result = simulate(scene, traj, req);
-    write_file_atomically(a.out, control::to_run_log_csv(result.log));
+    write_file_atomically(a.out, control::to_run_log_csv(result.log), "out");
     if (!a.mcap.empty()) {
-      write_file_atomically(a.mcap, run_log_mcap(result.log, mcap_run_info(a, result)));
+      write_file_atomically(a.mcap, run_log_mcap(result.log, mcap_run_info(a, result)), "mcap");
     }
     std::printf("%s\nWrote %s.\n", simulation_summary(result).c_str(), a.out.c_str());
     if (!a.mcap.empty()) std::printf("Wrote %s.\n", a.mcap.c_str());

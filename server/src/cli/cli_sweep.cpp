@@ -49,7 +49,7 @@ std::pair<std::size_t, std::size_t> parse_shard(const std::string& text) {
     }
   } catch (const std::exception&) {
   }
-  throw UsageError("--shard: expected I/N (e.g. 3/10), got '" + text + "'");
+  throw UsageError("--shard: expected I/N (e.g. 3/10), got '" + text + "'", "--shard");
 }
 
 int run_sweep_command(const SweepArgs& a) {
@@ -61,7 +61,8 @@ int run_sweep_command(const SweepArgs& a) {
     } else if (a.prediction == "varying" || a.prediction == "time_varying") {
       req.prediction = control::Prediction::TimeVarying;
     } else {
-      throw UsageError("--prediction must be frozen or varying, got '" + a.prediction + "'");
+      throw UsageError("--prediction must be frozen or varying, got '" + a.prediction + "'",
+                       "--prediction");
     }
   }
   if (a.dt > 0.0) req.dt = a.dt;
@@ -82,7 +83,7 @@ int run_sweep_command(const SweepArgs& a) {
           if (tty) std::fprintf(stderr, "\rsweep: %zu / %zu plants", done, total);
         });
     if (tty) std::fprintf(stderr, "\n");
-    write_file_atomically(a.out, to_sweep_csv(rows));
+    write_file_atomically(a.out, to_sweep_csv(rows), "out");
     std::printf("%s\nWrote %s.\n", sweep_summary(rows).c_str(), a.out.c_str());
     return 0;
   });
@@ -91,9 +92,9 @@ int run_sweep_command(const SweepArgs& a) {
 int run_merge_command(const MergeArgs& a) {
   return run_reporting_failures("sweep merge", kSweepFlags, [&] {
     std::vector<std::pair<std::string, std::string>> files;
-    for (const std::string& p : a.parts) files.emplace_back(p, read_file(p));
+    for (const std::string& p : a.parts) files.emplace_back(p, read_file(p, "parts"));
     const std::vector<SweepRow> rows = merge_sweep_csvs(files);
-    write_file_atomically(a.out, to_sweep_csv(rows));
+    write_file_atomically(a.out, to_sweep_csv(rows), "out");
     std::printf("%s\nWrote %s.\n", sweep_summary(rows).c_str(), a.out.c_str());
     return 0;
   });
@@ -134,8 +135,8 @@ void register_sweep(CLI::App& app, CommandList& commands) {
   // merge first: when `sweep merge` is given, both are parsed and the first registered runs.
   commands.add(merge, [m] { return run_merge_command(*m); });
   commands.add(sub, [a] {
-    if (a->traj.empty()) throw UsageError("sweep: --traj is required");
-    if (a->out.empty()) throw UsageError("sweep: --out is required");
+    if (a->traj.empty()) throw UsageError("sweep: --traj is required", "--traj");
+    if (a->out.empty()) throw UsageError("sweep: --out is required", "--out");
     return run_sweep_command(*a);
   });
 }

@@ -24,10 +24,10 @@ int run_template(const TemplateArgs& a) {
     TemplateRequest req;
     if (!a.snapshot.empty()) {
       check_snapshot_support(scene);
-      req.snapshot = read_file(a.snapshot);
+      req.snapshot = read_file(a.snapshot, "snapshot");
       req.snapshot_name = a.snapshot;
     }
-    write_file_atomically(a.out, drawing_template_svg(scene, req));
+    write_file_atomically(a.out, drawing_template_svg(scene, req), "out");
     std::printf(
         "Wrote %s: draw one path in its layer \"draw here\", then run armop plan --svg %s "
         "--out <trajectory.csv>.\n",

@@ -27,9 +27,9 @@ int main(int argc, char** argv) {
   }
   try {
     return commands.run_selected();
-  } catch (const armop::cli::UsageError& e) {
+  } catch (const armop::Error& e) {
     std::fprintf(stderr, "armop: %s\n", e.what());
-    return 2;
+    return armop::cli::exit_code_of(e.kind());
   } catch (const std::exception& e) {
     std::fprintf(stderr, "armop: %s\n", e.what());
     return 1;

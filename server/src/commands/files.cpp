@@ -15,37 +15,41 @@
 
 namespace armop {
 
-std::string read_file(const std::string& path, std::size_t max_bytes) {
+std::string read_file(const std::string& path, std::string_view field, std::size_t max_bytes) {
   std::ifstream in(path, std::ios::binary | std::ios::ate);
-  if (!in) throw FileError(path + ": cannot open (" + std::strerror(errno) + ")");
+  if (!in)
+    throw FileError(path + ": cannot open (" + std::strerror(errno) + ")", std::string(field));
   const auto size = static_cast<std::size_t>(in.tellg());
   if (size > max_bytes) {
     throw FileError(path + ": file is " + std::to_string(size) +
-                    " bytes, larger than the limit of " + std::to_string(max_bytes));
+                        " bytes, larger than the limit of " + std::to_string(max_bytes),
+                    std::string(field));
   }
   std::string data(size, '\0');
   in.seekg(0);
   in.read(data.data(), static_cast<std::streamsize>(size));
-  if (!in) throw FileError(path + ": read failed");
+  if (!in) throw FileError(path + ": read failed", std::string(field));
   return data;
 }
 
-void write_file_atomically(const std::string& path, const std::string& contents) {
+void write_file_atomically(const std::string& path, const std::string& contents,
+                           std::string_view field) {
   const std::string tmp = path + ".tmp-" + std::to_string(::getpid());
   {
     std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) throw FileError(path + ": cannot write (" + std::strerror(errno) + ")");
+    if (!out)
+      throw FileError(path + ": cannot write (" + std::strerror(errno) + ")", std::string(field));
     out.write(contents.data(), static_cast<std::streamsize>(contents.size()));
     out.flush();
     if (!out) {
       std::remove(tmp.c_str());
-      throw FileError(path + ": write failed");
+      throw FileError(path + ": write failed", std::string(field));
     }
   }
   if (std::rename(tmp.c_str(), path.c_str()) != 0) {
     const std::string why = std::strerror(errno);
     std::remove(tmp.c_str());
-    throw FileError(path + ": cannot replace (" + why + ")");
+    throw FileError(path + ": cannot replace (" + why + ")", std::string(field));
   }
 }
 

@@ -11,9 +11,10 @@
 #include <cstdio>
 #include <limits>
 #include <nlohmann/json.hpp>
-#include <stdexcept>
 #include <utility>
 #include <vector>
+
+#include "armop/model/error.hpp"
 
 namespace armop {
 namespace {
@@ -68,8 +69,8 @@ void put_u64(std::string& o, std::uint64_t v) { put_le(o, v); }
 
 std::uint32_t checked_u32(std::size_t n, const char* what) {
   if (n > std::numeric_limits<std::uint32_t>::max()) {
-    throw std::length_error(std::string("MCAP: ") + what + " exceeds 4 GiB (" + std::to_string(n) +
-                            " bytes)");
+    throw Error(ErrorKind::TooLarge, "",
+                std::string("MCAP: ") + what + " exceeds 4 GiB (" + std::to_string(n) + " bytes)");
   }
   return static_cast<std::uint32_t>(n);
 }
@@ -135,7 +136,8 @@ struct McapWriter::Encoder {
   std::vector<MetadataIndexEntry> metadata;
 
   void require_open(const char* call) const {
-    if (finished) throw std::logic_error(std::string("McapWriter::") + call + " after finish()");
+    if (finished)
+      throw Error(ErrorKind::Internal, "", std::string("McapWriter::") + call + " after finish()");
   }
 
   void close_chunk() {
@@ -196,10 +198,10 @@ std::uint16_t McapWriter::add_json_channel(const std::string& topic, const std::
   Encoder& w = *impl_;
   w.require_open("add_json_channel");
   if (w.topics.count(topic) != 0) {
-    throw std::invalid_argument("MCAP: topic '" + topic + "' is already registered");
+    throw Error(ErrorKind::Internal, "topic", "MCAP: topic '" + topic + "' is already registered");
   }
   if (w.topics.size() >= std::numeric_limits<std::uint16_t>::max()) {
-    throw std::length_error("MCAP: more than 65535 channels");
+    throw Error(ErrorKind::Internal, "", "MCAP: more than 65535 channels");
   }
   std::uint16_t schema_id = 0;
   const auto key = std::make_pair(schema_name, json_schema);
@@ -250,8 +252,9 @@ void McapWriter::write(std::uint16_t channel, std::uint64_t log_time_ns, std::st
   Encoder& w = *impl_;
   w.require_open("write");
   if (channel == 0 || channel > w.sequence.size()) {
-    throw std::invalid_argument("MCAP: unknown channel id " + std::to_string(channel) + " (" +
-                                std::to_string(w.sequence.size()) + " channels registered)");
+    throw Error(ErrorKind::Internal, "channel",
+                "MCAP: unknown channel id " + std::to_string(channel) + " (" +
+                    std::to_string(w.sequence.size()) + " channels registered)");
   }
   // Offsets in a message index count from the start of the chunk's (uncompressed) records.
   w.chunk_index[channel].emplace_back(log_time_ns, w.chunk.size());
@@ -478,8 +481,9 @@ std::string run_log_mcap(std::span<const control::RunLogRow> rows, const McapRun
   for (const control::RunLogRow& r : rows) {
     const double offset_ns = std::round(static_cast<double>(r.k) * info.dt * 1e9);
     if (!(offset_ns >= 0.0) || offset_ns > 1.8e19) {
-      throw std::invalid_argument("MCAP run log: sample " + std::to_string(r.k) + " at dt " +
-                                  std::to_string(info.dt) + " s has no valid log time");
+      throw Error(ErrorKind::InvalidInput, "dt",
+                  "MCAP run log: sample " + std::to_string(r.k) + " at dt " +
+                      std::to_string(info.dt) + " s has no valid log time");
     }
     const std::uint64_t time = info.start_time_ns + static_cast<std::uint64_t>(offset_ns);
 

@@ -34,7 +34,7 @@ struct PidConfig {
   bool anti_windup = true;
   double tracking_time = 0.05;  ///< [s]
 
-  void validate() const;  ///< throws std::invalid_argument naming the bad value
+  void validate() const;  ///< throws Error{InvalidRequest} naming the bad value
 };
 
 /// Reads the `control.pid:` section (missing keys keep the defaults).

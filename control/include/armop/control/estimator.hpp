@@ -38,13 +38,13 @@ struct EstimatorConfig {
   double initial_disturbance = 1.0;
   double max_substep = 5e-3;        ///< RK4 step bound of the mean propagation [s]
 
-  /// Throws std::invalid_argument naming the first implausible value (expected vs actual).
+  /// Throws Error{InvalidRequest} naming the first implausible value (expected vs actual).
   void validate() const;
 };
 
 class StateEstimator {
  public:
-  /// `model` is the controller's model, dt the sample period [s]. Throws std::invalid_argument
+  /// `model` is the controller's model, dt the sample period [s]. Throws Error{InvalidRequest}
   /// for dt <= 0 or an invalid config.
   StateEstimator(const RobotParams& model, double dt, const EstimatorConfig& cfg);
 

@@ -59,7 +59,7 @@ void discretize_zoh(const Mat4& A, const Mat42& B, const Vec4& f, double dt, Mat
 /// The LTV model for every sample of one trajectory, computed once offline (as the paper does).
 class LtvModel {
  public:
-  /// Linearizes `model` along `traj` at its sample period traj.dt. Throws std::invalid_argument
+  /// Linearizes `model` along `traj` at its sample period traj.dt. Throws Error{InvalidInput}
   /// for an empty trajectory, a non-positive dt or a non-finite sample (naming the sample).
   LtvModel(const RobotParams& model, const Trajectory& traj, const LinearizationOptions& opts = {});
 

@@ -43,7 +43,7 @@
 // reported as StepStatus::Fallback and counted in stats().fallbacks.
 //
 // Allocation: the constructor allocates everything (tables for the trajectory, QP workspaces for
-// horizon N) and throws std::invalid_argument on a bad configuration. reset() and step() are
+// horizon N) and throws Error{InvalidRequest} on a bad configuration. reset() and step() are
 // allocation-free, except what an attached QpObserver does in its callback.
 #include <Eigen/Core>
 #include <array>
@@ -152,7 +152,7 @@ struct MpcConfig {
   /// The paper's controller: frozen prediction, Q = diag(100, 100, 0.1, 0.1), R = diag(1, 1),
   /// N = 5, +-4 A, encoder feedback, no disturbance model, exact friction tangent.
   static MpcConfig paper();
-  /// Throws std::invalid_argument with "control.<key>: expected ..., got ..." on the first bad
+  /// Throws Error{InvalidRequest} with "control.<key>: expected ..., got ..." on the first bad
   /// value (non-positive dt, N out of range, Q not PSD, R not PD, non-symmetric, limits <= 0).
   void validate() const;
 };
@@ -204,8 +204,8 @@ struct MpcStats {
 class MpcController final : public Controller {
  public:
   /// Builds the LTV model along `traj` (offline, eqs. 17-21) and sizes every workspace for
-  /// cfg.horizon. Throws std::invalid_argument on an invalid cfg, an empty trajectory or
-  /// cfg.dt != traj.dt.
+  /// cfg.horizon. Throws Error: InvalidRequest for an invalid cfg or cfg.dt != traj.dt,
+  /// InvalidInput for an empty trajectory, Infeasible for weights without a terminal cost.
   MpcController(const RobotParams& model, const Trajectory& traj, const MpcConfig& cfg);
 
   const char* name() const override { return "mpc"; }

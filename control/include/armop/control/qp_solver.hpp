@@ -61,7 +61,7 @@ struct QpSettings {
 class QpSolver {
  public:
   // Allocates every workspace for problems up to max_variables (n) and max_constraints (m).
-  // Throws std::invalid_argument for max_variables < 1, max_constraints < 0 or invalid settings.
+  // Throws Error{InvalidRequest} for max_variables < 1, max_constraints < 0 or invalid settings.
   QpSolver(Eigen::Index max_variables, Eigen::Index max_constraints, QpSettings settings = {});
 
   // Solves the QP. n = H.rows() <= max_variables, m = F.rows() <= max_constraints; F may be

@@ -35,7 +35,7 @@ class BlendedPath {
   /// deviation allows. `max_reach` (empty, or one entry per vertex, >= 0): how far from vertex k
   /// its arc may start on either leg; every point of that arc lies in the triangle of the vertex
   /// and the two tangent points, so within max_reach[k] of the vertex (0 keeps it sharp). A motion
-  /// planner sizes it by the clearance there. Throws std::invalid_argument on bad input.
+  /// planner sizes it by the clearance there. Throws Error{InvalidRequest} on bad input.
   BlendedPath(const Polyline& polyline, double max_deviation,
               const std::vector<std::size_t>& stops = {},
               const std::vector<double>& max_reach = {});

@@ -21,11 +21,11 @@
 #include <cstddef>
 #include <limits>
 #include <memory>
-#include <stdexcept>
 #include <string>
 #include <string_view>
 #include <vector>
 
+#include "armop/model/error.hpp"
 #include "armop/model/robot_params.hpp"
 
 namespace armop::planner {
@@ -37,7 +37,7 @@ struct ArmCollisionGeometry {
   double margin = 0.01;           ///< required clearance [m], > 0
   /// Half thickness of the slab the arm sweeps: the largest radius plus the margin [m].
   [[nodiscard]] double slab_half_thickness() const;
-  /// Throws std::invalid_argument naming a bad value.
+  /// Throws Error{InvalidRequest} naming a bad value.
   void validate() const;
 };
 
@@ -55,9 +55,11 @@ struct LoadedMesh {
 };
 
 /// A mesh that cannot be used: missing, unreadable, corrupt, unsupported or without triangles.
-class MeshError : public std::runtime_error {
+/// InvalidInput on `field`: "mesh" unless the caller names the obstacle.
+class MeshError : public Error {
  public:
-  using std::runtime_error::runtime_error;
+  explicit MeshError(const std::string& message, std::string field = "mesh")
+      : Error(ErrorKind::InvalidInput, std::move(field), message) {}
 };
 
 /// Reads any format assimp supports (STL, OBJ, PLY, COLLADA, glTF 2.0, 3DS, ...). Throws MeshError

@@ -10,8 +10,8 @@
 // Allocation: every function here allocates (planning is an offline/setup step). Only
 // JointSpline::evaluate() is allocation-free and O(log pieces), so the control loop may sample a
 // finished spline.
-// Errors: std::invalid_argument with the expected and the actual value in the message, except for
-// the operator's timing options (SplineTimingOptions), which throw armop::Error.
+// Errors: armop::Error, InvalidRequest with the expected and the actual value in the message;
+// the operator's timing options (SplineTimingOptions) name the operator's fields.
 
 #include <Eigen/Core>
 #include <algorithm>
@@ -102,7 +102,7 @@ JointSpline build_joint_spline(const std::vector<Eigen::Vector2d>& waypoints,
 /// consecutive waypoints cost no time; if all waypoints coincide the spline stands still (with
 /// duration 0, or options.duration if given). Throws armop::Error with field "time_scale" or
 /// "duration" for options out of range (InvalidRequest) or a duration below the minimum
-/// (Infeasible), std::invalid_argument for bad waypoints or limits.
+/// (Infeasible), InvalidRequest on "waypoints" or "limits" for bad waypoints or limits.
 JointSpline plan_time_optimal_spline(const std::vector<Eigen::Vector2d>& waypoints,
                                      const JointLimits& limits,
                                      const SplineTimingOptions& options = {});

@@ -3,7 +3,7 @@
 // bound, polyline arc length and arc-length resampling.
 //
 // Units are whatever the caller's points are in; the planner uses world metres. Every function here
-// allocates its result and may throw std::invalid_argument on bad arguments (setup-time code, not
+// allocates its result and may throw Error{InvalidRequest} on bad arguments (setup-time code, not
 // for the control loop).
 #include <Eigen/Core>
 #include <Eigen/Geometry>
@@ -45,7 +45,7 @@ using Polyline = std::vector<Eigen::Vector2d>;
 /// path lies within `max_chord_error` of the polyline (the chord of the piece it belongs to).
 /// Consecutive duplicate points are dropped. A segment that does not start where the previous one
 /// ended is joined to it by a straight chord (callers pass one subpath, so this does not happen).
-/// Throws std::invalid_argument if max_chord_error is not finite and > 0, a point is not finite, or
+/// Throws Error{InvalidRequest} if max_chord_error is not finite and > 0, a point is not finite, or
 /// the polyline would exceed 2·10⁶ points (a tolerance far too small for the path).
 [[nodiscard]] Polyline flatten(std::span<const Segment> segments, double max_chord_error);
 
@@ -54,12 +54,12 @@ using Polyline = std::vector<Eigen::Vector2d>;
 
 /// `count` points equally spaced along the arc length of the polyline, the first and last being the
 /// polyline's ends. A polyline of zero length gives `count` copies of its point.
-/// Throws std::invalid_argument if the polyline is empty or count < 2.
+/// Throws Error{InvalidRequest} if the polyline is empty or count < 2.
 [[nodiscard]] Polyline resample_count(std::span<const Eigen::Vector2d> polyline, std::size_t count);
 
 /// Points at arc lengths 0, spacing, 2·spacing, ... along the polyline, and then its end point
 /// unless the last of those already lies within 1e-9·spacing of it. Only the final interval may be
-/// shorter than `spacing`. Throws std::invalid_argument if the polyline is empty, spacing is not
+/// shorter than `spacing`. Throws Error{InvalidRequest} if the polyline is empty, spacing is not
 /// finite and > 0, or the result would exceed 2·10⁶ points.
 [[nodiscard]] Polyline resample_spacing(std::span<const Eigen::Vector2d> polyline, double spacing);
 

@@ -21,7 +21,7 @@
 //
 // Allocation: every function allocates its result (planning is offline). Errors: PlanningError
 // (Infeasible, field "trajectory") when some grid point cannot even be held at rest within the
-// current headroom; std::invalid_argument for malformed input (sizes, non-monotone grid, limits).
+// current headroom; Error{InvalidRequest} for malformed input (sizes, non-monotone grid, limits).
 #include <cstddef>
 #include <cstdint>
 #include <string>

@@ -14,7 +14,7 @@
 // the neighbours the way stretching single spline segments would. After `max_retiming_rounds`
 // rounds a uniform stretch, if any is still needed, guarantees every limit.
 //
-// Allocation: allocates (offline). Errors: std::invalid_argument on malformed input;
+// Allocation: allocates (offline). Errors: Error{InvalidRequest} on malformed input;
 // PlanningError (Infeasible, "trajectory") if no stretch satisfies the current headroom.
 #include <cstddef>
 #include <vector>

@@ -2,21 +2,29 @@
 // File helpers for the command fronts: bounded reads and all-or-nothing writes (a failed command
 // leaves no half-written output behind).
 #include <cstddef>
-#include <stdexcept>
 #include <string>
+#include <string_view>
 #include <vector>
+
+#include "armop/model/error.hpp"
 
 namespace armop {
 
-class FileError : public std::runtime_error {
+/// A file that cannot be read or written: Io on `field`, the input that named the path (empty
+/// if the caller did not say).
+class FileError : public Error {
  public:
-  using std::runtime_error::runtime_error;
+  explicit FileError(const std::string& message, std::string field = {})
+      : Error(ErrorKind::Io, std::move(field), message) {}
 };
 
-/// Reads a whole file; FileError if it cannot be read or exceeds max_bytes.
-std::string read_file(const std::string& path, std::size_t max_bytes = 64u << 20);
-/// Writes to "<path>.tmp-<pid>" and renames over `path`; FileError on failure (no file left).
-void write_file_atomically(const std::string& path, const std::string& contents);
+/// Reads a whole file; FileError on `field` if it cannot be read or exceeds max_bytes.
+std::string read_file(const std::string& path, std::string_view field = {},
+                      std::size_t max_bytes = 64u << 20);
+/// Writes to "<path>.tmp-<pid>" and renames over `path`; FileError on `field` on failure (no
+/// file left).
+void write_file_atomically(const std::string& path, const std::string& contents,
+                           std::string_view field = {});
 
 /// mkdir -p with mode 0700 for every directory it creates (existing ones are left as they are).
 /// Throws armop::Error{Io, "data_dir"} naming the directory.

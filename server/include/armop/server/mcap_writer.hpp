@@ -24,20 +24,20 @@ class McapWriter {
   McapWriter(McapWriter&&) noexcept;
   McapWriter& operator=(McapWriter&&) noexcept;
   /// Registers a schema (encoding "jsonschema") and a channel (message encoding "json") on it.
-  /// Returns the channel id (1, 2, ...). Throws std::logic_error after finish(),
-  /// std::invalid_argument for a topic already registered. Identical schemas share one record.
+  /// Returns the channel id (1, 2, ...). Throws Error{Internal} (a caller's bug) after finish()
+  /// or for a topic already registered. Identical schemas share one record.
   std::uint16_t add_json_channel(const std::string& topic, const std::string& schema_name,
                                  const std::string& json_schema);
   /// A Metadata record (name plus string key/values), indexed in the summary. Throws
-  /// std::logic_error after finish().
+  /// Error{Internal} after finish().
   void add_metadata(const std::string& name, const std::map<std::string, std::string>& values);
-  /// One message; log_time and publish_time in nanoseconds. Throws std::invalid_argument for an
-  /// unknown channel, std::logic_error after finish(). Messages carry a per-channel sequence
+  /// One message; log_time and publish_time in nanoseconds. Throws Error{Internal} for an
+  /// unknown channel or after finish(). Messages carry a per-channel sequence
   /// number 0, 1, ... in write order.
   void write(std::uint16_t channel, std::uint64_t log_time_ns, std::string_view json);
   /// Closes the last chunk and writes data end, summary, summary offsets, footer and magic.
   /// Returns the whole file. The writer is unusable afterwards (a second call throws
-  /// std::logic_error).
+  /// Error{Internal}).
   std::string finish();
 
  private:

@@ -70,8 +70,8 @@ struct SimulationResult {
   double max_e_ee_link = 0.0, rms_e_ee_link = 0.0;
 };
 
-/// Throws std::invalid_argument for an unusable request (exit 2 at the CLI) and
-/// std::runtime_error for failures of the work (exit 1).
+/// Throws armop::Error: InvalidRequest for an unusable request (exit 2 at the CLI), another kind
+/// for failures of the work (exit 1).
 SimulationResult simulate(const Scene& scene, const Trajectory& traj, const SimulateRequest& req);
 
 /// The operator's summary: max/RMS tool error, max |u|, constrained steps, solver times.

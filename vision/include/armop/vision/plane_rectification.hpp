@@ -5,19 +5,20 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 #include <cstdint>
-#include <stdexcept>
 #include <string>
 #include <string_view>
 #include <vector>
 
+#include "armop/model/error.hpp"
 #include "armop/vision/camera_model.hpp"
 
 namespace armop::vision {
 
-/// An image that cannot be decoded or encoded.
-class ImageError : public std::runtime_error {
+/// An image that cannot be decoded or encoded: InvalidInput on "image".
+class ImageError : public Error {
  public:
-  using std::runtime_error::runtime_error;
+  explicit ImageError(const std::string& message)
+      : Error(ErrorKind::InvalidInput, "image", message) {}
 };
 
 /// 8-bit RGBA pixels, row-major, row 0 at the top; rgba.size() == 4 * width * height.
@@ -43,7 +44,7 @@ inline constexpr std::int64_t kMaxImagePixels = 64'000'000;
 /// checked for truncation and, PNG, chunk CRCs first) or it has more than kMaxImagePixels.
 [[nodiscard]] RgbaImage decode_image(std::string_view encoded);
 
-/// PNG bytes of `image`. Throws std::invalid_argument if rgba.size() does not match the size,
+/// PNG bytes of `image`. Throws Error{InvalidInput} if rgba.size() does not match the size,
 /// ImageError if encoding fails.
 [[nodiscard]] std::string encode_png(const RgbaImage& image);
 
@@ -60,8 +61,8 @@ inline constexpr std::int64_t kMaxImagePixels = 64'000'000;
 /// row) has its centre at world (min.x + (i + ½)/ppm, max.y − (j + ½)/ppm), so row 0 is the top
 /// of the rectangle (world y up, image rows down). Bilinear interpolation; world points the
 /// camera does not see (outside the image, or beyond the plane's vanishing line) are transparent.
-/// Throws std::invalid_argument for a non-finite or singular homography, an empty rectangle, a
-/// non-positive resolution or an output above kMaxImagePixels.
+/// Throws Error: InvalidRequest for a non-finite or singular homography, an empty rectangle or a
+/// non-positive resolution, TooLarge for an output above kMaxImagePixels.
 [[nodiscard]] RgbaImage rectify_to_plane(const RgbaImage& camera,
                                          const Eigen::Matrix3d& world_from_pixel,
                                          const Eigen::AlignedBox2d& world_rect,

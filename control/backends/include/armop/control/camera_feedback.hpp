@@ -95,7 +95,7 @@ struct CameraTiming {
   double frame_period = 1.0 / 166.0;  ///< [s]
   double exposure = 0.002;            ///< shutter open [s]
   double latency = 0.005;             ///< middle of exposure to frame readable [s] (>= exposure/2)
-  /// Throws std::invalid_argument naming the implausible value.
+  /// Throws Error{InvalidRequest} naming the implausible value.
   void validate() const;
 };
 
@@ -165,7 +165,7 @@ struct FusionConfig {
   /// A step of a few tenths of a degree in the measurement during a run jolts the controller out
   /// of stiction (0.2 deg as a step at the start: 150 mm at the tool with the test's MPC).
   double max_correction_rate = 0.01;
-  /// Throws std::invalid_argument naming the implausible value.
+  /// Throws Error{InvalidRequest} naming the implausible value.
   void validate() const;
 };
 
@@ -257,7 +257,7 @@ struct CameraEncoders {
 
 class CameraFeedback final : public RobotBackend, public GroundTruth, public PlantIntegrator {
  public:
-  /// References must outlive the decorator. Throws std::invalid_argument for a bad config.
+  /// References must outlive the decorator. Throws Error{InvalidRequest} for a bad config.
   /// `encoders`: read and command through another backend in front of the same plant (the
   /// emulated modules); the plant itself when empty. Its time stamps are taken to the plant's
   /// time base (time_offset), so that frames, encoders and the controller share one clock.

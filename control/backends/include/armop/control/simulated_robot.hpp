@@ -28,7 +28,7 @@ struct PlantConfig {
 
   /// The plant exactly equal to the model: no mismatch (for tests and comparisons).
   static PlantConfig ideal();
-  /// Throws std::invalid_argument naming an implausible value.
+  /// Throws Error{InvalidRequest} naming an implausible value.
   void validate() const;
 };
 

@@ -34,7 +34,7 @@ bool operator==(const CanFrame& a, const CanFrame& b);  ///< id, dlc and the fir
 /// Bits a data frame occupies on the wire: SOF to the end of the intermission, with the stuff
 /// bits its actual content needs (standard: 47 + 8 dlc + stuffing, at most 135 for dlc 8).
 int frame_wire_bits(const CanFrame& f);
-/// frame_wire_bits / bitrate [s]. Throws std::invalid_argument unless bitrate > 0.
+/// frame_wire_bits / bitrate [s]. Throws Error{InvalidRequest} unless bitrate > 0.
 double frame_wire_time(const CanFrame& f, int bitrate);
 
 /// What an error frame says (linux/can/error.h classes), decoded.

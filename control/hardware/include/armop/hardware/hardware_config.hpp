@@ -29,7 +29,7 @@ struct HardwareConfig {
   double gear_ratio_tolerance = 0.01;  ///< relative; module GEARRATIO against the model's
   double loop_watchdog = 0.2;  ///< the loop must tick within this, else the modules are halted [s]
 
-  /// Throws std::invalid_argument naming the implausible value.
+  /// Throws Error{InvalidRequest} naming the implausible value.
   void validate() const;
   /// Model angle from a module position, and back; likewise velocities and currents.
   double joint_angle(int joint, double module_position) const {

@@ -98,7 +98,7 @@ class VirtualBus {
   static constexpr int kMaxPending = 512;   ///< frames waiting for the wire
   static constexpr int kPortQueue = 1024;   ///< frames a port holds before losing the oldest
 
-  /// `time` must outlive the bus. Throws std::invalid_argument unless bitrate > 0.
+  /// `time` must outlive the bus. Throws Error{InvalidRequest} unless bitrate > 0.
   VirtualBus(BusTime& time, int bitrate);
   ~VirtualBus();
   VirtualBus(const VirtualBus&) = delete;

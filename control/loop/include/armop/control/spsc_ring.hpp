@@ -5,8 +5,9 @@
 #include <atomic>
 #include <cstddef>
 #include <new>
-#include <stdexcept>
 #include <vector>
+
+#include "armop/model/error.hpp"
 
 namespace armop::control {
 
@@ -17,7 +18,8 @@ class SpscRing {
   /// storage of their own, e.g. matrices, are sized before the loop starts). Allocates.
   explicit SpscRing(std::size_t capacity, const T& prototype = T{})
       : slots_(capacity + 1, prototype) {
-    if (capacity == 0) throw std::invalid_argument("SpscRing: capacity must be >= 1");
+    if (capacity == 0)
+      throw Error(ErrorKind::Internal, "capacity", "SpscRing: capacity must be >= 1");
   }
   SpscRing(const SpscRing&) = delete;
   SpscRing& operator=(const SpscRing&) = delete;

@@ -72,13 +72,15 @@ class ConfigNode {
   /// Rejects keys not in `known` (catches typos such as `m_1`), naming the known keys.
   void expect_only(const std::vector<std::string>& known) const;
 
-  /// Runs `validate` (which throws std::invalid_argument naming a bad value, like the validate()
-  /// of a settings type) and reports its message as a ConfigError located at this node.
+  /// Runs `validate` (which throws an InvalidRequest Error naming a bad value, like the
+  /// validate() of a settings type) and reports its message as a ConfigError located at this
+  /// node: in a file the bad value is the document's fault, and the location says where it is.
   template <class Validate>
   void validate_with(Validate&& validate) const {
     try {
       validate();
-    } catch (const std::invalid_argument& e) {
+    } catch (const Error& e) {
+      if (e.kind() != ErrorKind::InvalidRequest) throw;
       fail("", e.what());
     }
   }

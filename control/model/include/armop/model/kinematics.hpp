@@ -46,7 +46,7 @@ bool within_joint_limits(const RobotParams& p, const Vec2& q);
 std::string format_point_mm(const Vec2& r);
 
 const char* to_string(Elbow e);
-/// Parses "up"/"down"; throws std::invalid_argument otherwise.
+/// Parses "up"/"down"; throws Error{InvalidRequest} otherwise.
 Elbow elbow_from_string(const std::string& s);
 
 }  // namespace armop

@@ -53,7 +53,7 @@ struct RobotParams {
 
   /// Total reach from the shoulder [m].
   double reach() const { return l1 + l2; }
-  /// Throws std::invalid_argument naming the first implausible value (expected vs actual).
+  /// Throws Error{InvalidRequest} naming the first implausible value (expected vs actual).
   void validate() const;
 };
 

@@ -43,7 +43,7 @@ struct JointRange {
 /// `elbow`'s beta range, as one closed polyline [m] (the closing edge implied) with points at most
 /// `step` [rad] apart along each edge. Inside it the tool reaches every point on that branch within
 /// the joint limits. Empty if the branch has no beta within the limits. Throws
-/// std::invalid_argument unless step is finite and > 0. Allocates.
+/// Error{InvalidRequest} unless step is finite and > 0. Allocates.
 [[nodiscard]] std::vector<Vec2> joint_limit_boundary(const RobotParams& p, Elbow elbow,
                                                      double step);
 
