@@ -394,6 +394,9 @@ test('browser on the emulated backend: backend, module states in words, reset an
         for (let i = 0; i < 600 && (await call('GET', '/api/status')).run; i++) {
           await new Promise((r) => setTimeout(r, 100));
         }
+        // A run before may have left a latched fault (the emulated modules' watchdog under a
+        // loaded host): the operator clears it first, as in the UI.
+        await fetch('/api/robot/clear-fault', { method: 'POST', headers: auth });
         const out = [];
         for (const feedback of ['vision', 'encoder']) {
           const run = await call('POST', '/api/runs', { plan_id: plan.id, feedback });

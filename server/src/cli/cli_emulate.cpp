@@ -10,6 +10,7 @@
 #include "armop/hardware/backend.hpp"
 #include "armop/model/error.hpp"
 #include "armop/model/workspace.hpp"
+#include "armop/server/run_session.hpp"
 #include "armop/server/scene.hpp"
 #include "cli_commands.hpp"
 #include "cli_signals.hpp"
@@ -69,12 +70,17 @@ int run_emulate(const EmulateArgs& a) {
       pose = Vec2(q1, q2);
     }
     const sigset_t signals = block_stop_signals();
+    // Modules answer within their own time, whatever else the host runs: the serving thread
+    // (created below, inheriting this thread's scheduling) is real-time as the client's loop is.
+    // Without it a loaded host kept answers past the client's answer_timeout.
+    const std::string scheduling = prepare_realtime_thread(/*lock_memory=*/true);
     hardware::EmulatorService service(scene.robot, scene.plant, hw, opt, pose, a.bind, a.port);
     std::string ids;
     for (int id : opt.module_ids) ids += (ids.empty() ? "" : ",") + std::to_string(id);
     std::printf("armop emulate: socketcand on %s port %d, bus can0, modules %s at %d bit/s\n",
                 a.bind.c_str(), service.port(), ids.c_str(), hw.bitrate);
     for (const hardware::FaultSpec& f : opt.faults) std::printf("armop emulate: fault %s\n", f.describe().c_str());
+    std::printf("armop emulate: serving thread: %s\n", scheduling.c_str());
     std::fflush(stdout);
     while (wait_for_stop_signal(signals, 1.0) == 0) {
     }
