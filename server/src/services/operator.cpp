@@ -102,7 +102,9 @@ std::unique_ptr<ActiveRun> Operator::Services::prepare_run(const RunSubmission& 
   // The loop closes through pixels where there is a simulated plant (sim, emulated): the synthetic
   // camera renders its true state at each exposure, published to the run's camera thread.
   SessionCamera cam = loop.session_camera();
-  cam.camera_thread = true;  // the loop never renders
+  // Wall time: the loop never renders. Simulated time (--virtual-time): rendered in the loop's
+  // read, as armop run --virtual-time does, so the frames keep to the arm's paced time.
+  cam.camera_thread = !options.virtual_time;
   run->session = std::make_unique<RunSession>(scene, *planned, choice, q_now, cam);
   const RunSession& session = *run->session;
   http::RunSettings& s = run->settings;
